@@ -1,0 +1,1 @@
+"""lgpc learner package."""

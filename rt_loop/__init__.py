@@ -1,0 +1,1 @@
+"""lgpc rt_loop package."""

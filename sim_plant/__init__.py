@@ -1,0 +1,1 @@
+"""lgpc sim_plant package."""
