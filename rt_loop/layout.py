@@ -1,0 +1,63 @@
+"""Index constants of the packed law and the flat kernel state (numba freezes them at compile time)."""
+
+from __future__ import annotations
+
+from protocol.constants import MORLET_CENTRE_FREQUENCIES_HZ, MOVING_AVERAGE_SAMPLES, N_SENSORS, N_VALVE_LINES
+
+MA = MOVING_AVERAGE_SAMPLES
+NS = N_SENSORS
+NL = N_VALVE_LINES
+MAX_REGISTERS = 1024
+MAX_MORLET_PAIRS = N_SENSORS * len(MORLET_CENTRE_FREQUENCIES_HZ)
+
+# Binding kinds (protocol.inputs.InputKind), plus "not read by the effective law".
+KIND_UNUSED = -1
+KIND_FLUCTUATION = 0
+KIND_MOVING_AVERAGE = 1
+KIND_RAW = 2
+KIND_MORLET = 3
+KIND_HARMONIC = 4
+
+# Packed law, int32: header then program rows, input bindings, Morlet (sensor, filter) pairs.
+L_N_INSTRUCTIONS = 0
+L_N_INPUTS = 1
+L_N_OUTPUTS = 2
+L_N_CONSTANTS = 3
+L_N_PAIRS = 4
+L_PROGRAM = 5
+L_BINDINGS = 6
+L_PAIRS = 7
+L_HEADER = 8
+
+# Flat float64 state.
+F_CP = 0
+F_MEAN = F_CP + NS
+F_FLUCT = F_MEAN + NS
+F_MSUM = F_FLUCT + NS
+F_SCALE = F_MSUM + NS
+F_BIAS = F_SCALE + NS
+F_VMIN = F_BIAS + NS
+F_VMAX = F_VMIN + NS
+F_ACC_MEAN = F_VMAX + NS
+F_ACC_TAP = F_ACC_MEAN + 1
+F_MORLET_OUT = F_ACC_TAP + NS
+F_REGS = F_MORLET_OUT + MAX_MORLET_PAIRS
+F_MA_RING = F_REGS + MAX_REGISTERS
+F_FLUCT_RING = F_MA_RING + NS * MA
+F_SIZE = F_FLUCT_RING + NS * 2 * MA
+
+# Flat int64 state.
+I_POS = 0
+I_COUNT = 1
+I_REQUEST = 2
+I_LINE = I_REQUEST + NL
+I_TICKS_IN_STATE = I_LINE + NL
+I_WINDOW_TICKS = I_TICKS_IN_STATE + NL
+I_ON_TICKS = I_WINDOW_TICKS + 1
+I_SWITCHES = I_ON_TICKS + NL
+I_NAN_HOLDS = I_SWITCHES + NL
+I_DEFERRALS = I_NAN_HOLDS + 1
+I_NONFINITE = I_DEFERRALS + 1
+I_SATURATED = I_NONFINITE + 1
+I_TICKS = I_SATURATED + 1
+I_SIZE = I_TICKS + 1
