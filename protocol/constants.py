@@ -22,7 +22,15 @@ MORLET_SIGMA_S: float = 0.010
 MORLET_CENTRE_FREQUENCIES_HZ: tuple[float, ...] = (100.0, 200.0, 250.0, 320.0, 400.0)
 
 HARMONIC_FREQUENCIES_HZ: tuple[float, ...] = (
-    10.0, 20.0, 50.0, 100.0, 200.0, 250.0, 1000.0 / 3.0, 400.0, 500.0,
+    10.0,
+    20.0,
+    50.0,
+    100.0,
+    200.0,
+    250.0,
+    1000.0 / 3.0,
+    400.0,
+    500.0,
 )
 """f_j of h_j = sin(2 pi f_j k / F_RT); h7 is the 6-sample period (St_H 6.6)."""
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 from enum import IntEnum
+from functools import lru_cache
 
 from protocol.constants import HARMONIC_FREQUENCIES_HZ, MORLET_CENTRE_FREQUENCIES_HZ, N_SENSORS
 
@@ -54,6 +55,7 @@ INPUT_SYNTAX_HELP = (
 )
 
 
+@lru_cache(maxsize=4096)
 def parse_input(name: str) -> InputBinding:
     """Parse a canonical input name; raise ValueError saying what is accepted."""
     match = _PATTERN.match(name.strip())

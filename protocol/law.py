@@ -10,7 +10,8 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from functools import cached_property, lru_cache
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
@@ -21,7 +22,14 @@ OPERATOR_NAMES: tuple[str, ...] = ("+", "-", "*", "/", "sin", "cos", "tanh", "lo
 """Every operator the kernel knows; the position is the kernel's opcode."""
 
 OPERATOR_ARITY: dict[str, int] = {
-    "+": 2, "-": 2, "*": 2, "/": 2, "sin": 1, "cos": 1, "tanh": 1, "log10": 1,
+    "+": 2,
+    "-": 2,
+    "*": 2,
+    "/": 2,
+    "sin": 1,
+    "cos": 1,
+    "tanh": 1,
+    "log10": 1,
 }
 OPCODE: dict[str, int] = {name: code for code, name in enumerate(OPERATOR_NAMES)}
 
@@ -116,33 +124,52 @@ class LawSpec(BaseModel):
 
     @model_validator(mode="after")
     def _registers_in_range(self) -> LawSpec:
+        n_operators = len(self.operators)
         n_registers = self.n_registers
         first_constant = self.first_constant_register
         for row, (op1, op2, op, dest) in enumerate(self.instructions):
-            if not 0 <= op < len(self.operators):
-                raise ValueError(
-                    f"instructions[{row}][2]: operator index {op} is out of range; "
-                    f"use 0..{len(self.operators) - 1} (operators = {self.operators})"
-                )
-            for column, register in ((0, op1), (1, op2)):
-                if not 0 <= register < n_registers:
-                    raise ValueError(
-                        f"instructions[{row}][{column}]: register {register} is out of range; "
-                        f"use 0..{n_registers - 1} ({self.n_inputs} inputs, {self.n_outputs} "
-                        f"outputs, {len(self.constants)} constants)"
-                    )
-            if first_constant <= dest < n_registers:
-                raise ValueError(
-                    f"instructions[{row}][3]: destination {dest} is a constant register "
-                    f"(constants are write-protected, registers {first_constant}.."
-                    f"{n_registers - 1}); use an input or output register 0..{first_constant - 1}"
-                )
-            if not 0 <= dest < first_constant:
-                raise ValueError(
-                    f"instructions[{row}][3]: destination {dest} is out of range; "
-                    f"use an input or output register 0..{first_constant - 1}"
-                )
+            if not (
+                0 <= op < n_operators
+                and 0 <= op1 < n_registers
+                and 0 <= op2 < n_registers
+                and 0 <= dest < first_constant
+            ):
+                raise ValueError(self._row_error(row))
         return self
+
+    def _row_error(self, row: int) -> str:
+        """The message for the first out-of-range field of instruction ``row``."""
+        op1, op2, op, dest = self.instructions[row]
+        n_registers = self.n_registers
+        first_constant = self.first_constant_register
+        if not 0 <= op < len(self.operators):
+            return (
+                f"instructions[{row}][2]: operator index {op} is out of range; "
+                f"use 0..{len(self.operators) - 1} (operators = {self.operators})"
+            )
+        for column, register in ((0, op1), (1, op2)):
+            if not 0 <= register < n_registers:
+                return (
+                    f"instructions[{row}][{column}]: register {register} is out of range; "
+                    f"use 0..{n_registers - 1} ({self.n_inputs} inputs, {self.n_outputs} "
+                    f"outputs, {len(self.constants)} constants)"
+                )
+        if first_constant <= dest < n_registers:
+            return (
+                f"instructions[{row}][3]: destination {dest} is a constant register "
+                f"(constants are write-protected, registers {first_constant}.."
+                f"{n_registers - 1}); use an input or output register 0..{first_constant - 1}"
+            )
+        return (
+            f"instructions[{row}][3]: destination {dest} is out of range; "
+            f"use an input or output register 0..{first_constant - 1}"
+        )
+
+    def model_copy(self, *, update: Mapping[str, Any] | None = None, deep: bool = False) -> LawSpec:
+        """A validated copy (never carries over cached analysis of the original program)."""
+        data = self.model_dump()
+        data.update(update or {})
+        return LawSpec.model_validate(data)
 
     def operator_name(self, row: int) -> str:
         """Name of the operator of instruction ``row``."""
@@ -150,33 +177,45 @@ class LawSpec(BaseModel):
 
     def effective_rows(self, outputs: Sequence[int] | None = None) -> list[int]:
         """Indices of instructions that affect the given outputs (0-based; default all)."""
-        wanted = range(self.n_outputs) if outputs is None else outputs
-        needed = {self.n_inputs + e for e in wanted}
-        effective: list[int] = []
-        for row in range(len(self.instructions) - 1, -1, -1):
-            op1, op2, _, dest = self.instructions[row]
-            if dest not in needed:
-                continue
-            effective.append(row)
-            needed.discard(dest)
-            needed.add(op1)
-            if OPERATOR_ARITY[self.operator_name(row)] == 2:
-                needed.add(op2)
-        effective.reverse()
-        return effective
+        if outputs is None:
+            return list(self._analysis[0])
+        return _effective_rows(self, outputs)
+
+    @cached_property
+    def _analysis(self) -> tuple[tuple[int, ...], frozenset[int]]:
+        """(effective rows for all outputs, input registers read), computed once per law."""
+        rows = _effective_rows(self, range(self.n_outputs))
+        written: set[int] = set()
+        read: set[int] = set()
+        arity = self._arity
+        n_inputs = len(self.inputs)
+        instructions = self.instructions
+        for row in rows:
+            op1, op2, op, dest = instructions[row]
+            if op1 < n_inputs and op1 not in written:
+                read.add(op1)
+            if arity[op] == 2 and op2 < n_inputs and op2 not in written:
+                read.add(op2)
+            written.add(dest)
+        return tuple(rows), frozenset(read)
+
+    @cached_property
+    def _arity(self) -> tuple[int, ...]:
+        return tuple(OPERATOR_ARITY[name] for name in self.operators)
 
     def effective(self) -> LawSpec:
         """The same law with non-effective instructions removed (commands unchanged)."""
         rows = self.effective_rows()
-        return self.model_copy(update={"instructions": [self.instructions[r] for r in rows]})
+        data = self.model_dump()
+        data["instructions"] = [self.instructions[r] for r in rows]
+        return LawSpec.model_validate(data)
 
     def canonical_program(self) -> list[tuple[int, int, str, int]]:
         """Effective instructions with operator names and the unused operand set to -1."""
         program: list[tuple[int, int, str, int]] = []
-        for row in self.effective_rows():
-            op1, op2, _, dest = self.instructions[row]
-            name = self.operator_name(row)
-            program.append((op1, op2 if OPERATOR_ARITY[name] == 2 else -1, name, dest))
+        for row in self._analysis[0]:
+            op1, op2, op, dest = self.instructions[row]
+            program.append((op1, op2 if self._arity[op] == 2 else -1, self.operators[op], dest))
         return program
 
     def content_hash(self) -> str:
@@ -184,7 +223,7 @@ class LawSpec(BaseModel):
         payload: dict[str, Any] = {
             "program": self.canonical_program(),
             "constants": [float(c).hex() for c in self.constants],
-            "inputs": [parse_input(name).name for name in self.inputs],
+            "inputs": [_canonical_input(name) for name in self.inputs],
             "n_outputs": self.n_outputs,
         }
         text = json.dumps(payload, separators=(",", ":"), sort_keys=True)
@@ -197,22 +236,35 @@ class LawSpec(BaseModel):
 
     def registers_read(self) -> set[int]:
         """Input registers whose initial (signal) value the effective law reads."""
-        written: set[int] = set()
-        read: set[int] = set()
-        for row in self.effective_rows():
-            op1, op2, _, dest = self.instructions[row]
-            operands = [op1]
-            if OPERATOR_ARITY[self.operator_name(row)] == 2:
-                operands.append(op2)
-            for register in operands:
-                if register < self.n_inputs and register not in written:
-                    read.add(register)
-            written.add(dest)
-        return read
+        return set(self._analysis[1])
 
     def inputs_read(self) -> list[str]:
         """Names of the inputs the effective law reads, in register order."""
         return [self.inputs[r] for r in sorted(self.registers_read())]
+
+
+def _effective_rows(law: LawSpec, outputs: Sequence[int]) -> list[int]:
+    """Backward liveness over the program, starting from the wanted output registers."""
+    needed = {len(law.inputs) + e for e in outputs}
+    arity = law._arity
+    instructions = law.instructions
+    effective: list[int] = []
+    for row in range(len(instructions) - 1, -1, -1):
+        op1, op2, op, dest = instructions[row]
+        if dest not in needed:
+            continue
+        effective.append(row)
+        needed.discard(dest)
+        needed.add(op1)
+        if arity[op] == 2:
+            needed.add(op2)
+    effective.reverse()
+    return effective
+
+
+@lru_cache(maxsize=4096)
+def _canonical_input(name: str) -> str:
+    return parse_input(name).name
 
 
 __all__ = [

@@ -150,7 +150,9 @@ class RigConfig(_Section):
             raise ValueError(f"dynamic pressure q = {q_pa!r} Pa; it must be a positive number")
         reference = self.p_a_pa if self.sensor_reference == "absolute" else 0.0
         scale = [s.gain_pa_per_v / q_pa for s in self.sensors]
-        bias = [(-s.gain_pa_per_v * (s.offset_v + s.wind_off_zero_v) - reference) / q_pa for s in self.sensors]
+        bias = [
+            (-s.gain_pa_per_v * (s.offset_v + s.wind_off_zero_v) - reference) / q_pa for s in self.sensors
+        ]
         return scale, bias
 
     def volts_for_cp(self, cp: float, sensor: int, q_pa: float) -> float:

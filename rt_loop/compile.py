@@ -36,9 +36,7 @@ class CompiledLaw:
 def compile_law(spec: LawSpec) -> CompiledLaw:
     """Pack ``spec``'s effective program; inputs the effective law never reads are not computed."""
     if spec.n_registers > L.MAX_REGISTERS:
-        raise ValueError(
-            f"law has {spec.n_registers} registers; the kernel holds at most {L.MAX_REGISTERS}"
-        )
+        raise ValueError(f"law has {spec.n_registers} registers; the kernel holds at most {L.MAX_REGISTERS}")
     rows = spec.effective_rows()
     read = spec.registers_read()
     n_inputs = spec.n_inputs

@@ -101,8 +101,10 @@ def lines(state: KernelState) -> list[int]:
 
 
 @kernel_jit
-def _update_signals(sf: NDArray[np.float64], si: NDArray[np.int64], volts: NDArray[np.float64]) -> tuple[float, bool, bool]:
-    """Calibrate, update the moving averages and the fluctuation rings; return (sum Cp, nonfinite, saturated)."""
+def _update_signals(
+    sf: NDArray[np.float64], si: NDArray[np.int64], volts: NDArray[np.float64]
+) -> tuple[float, bool, bool]:
+    """Calibrate, update moving averages and fluctuation rings; return (sum Cp, nonfinite, saturated)."""
     pos = si[L.I_POS]
     count = si[L.I_COUNT]
     if count < _MA:
@@ -159,7 +161,9 @@ def _morlet(law_i: NDArray[np.int32], sf: NDArray[np.float64], si: NDArray[np.in
 
 
 @kernel_jit
-def _run_program(law_i: NDArray[np.int32], law_f: NDArray[np.float64], sf: NDArray[np.float64], k: int) -> None:
+def _run_program(
+    law_i: NDArray[np.int32], law_f: NDArray[np.float64], sf: NDArray[np.float64], k: int
+) -> None:
     """Initialise the registers from the signals and run the effective instructions."""
     n_instr = law_i[L.L_N_INSTRUCTIONS]
     n_inputs = law_i[L.L_N_INPUTS]

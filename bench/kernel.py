@@ -1,0 +1,123 @@
+"""Kernel benchmark: ns per tick (block inside numba, and one call per tick from Python),
+law compile time, allocations per tick. Run: python bench/kernel.py"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("NUMBA_NRT_STATS", "1")
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import importlib
+from typing import Any
+
+import numba
+import numpy as np
+
+from bench._laws import law_a, law_b, law_c
+from protocol.law import LawSpec
+from rt_loop.compile import compile_law
+from rt_loop.kernel import new_state, run_block, tick, warm_up
+
+rtsys: Any = importlib.import_module("numba.core.runtime").rtsys
+
+N_BLOCK = 200_000
+N_CALLS = 50_000
+
+
+def _signals(n: int) -> np.ndarray:
+    rng = np.random.default_rng(0)
+    return -0.2 + 0.04 * rng.standard_normal((n, 16))
+
+
+def block_ns_per_tick(spec: LawSpec, volts: np.ndarray) -> float:
+    """Best of 5 runs of run_block over ``volts``."""
+    law = compile_law(spec)
+    u = np.zeros((volts.shape[0], 4), dtype=np.uint8)
+    best = np.inf
+    for _ in range(5):
+        state = new_state()
+        t0 = time.perf_counter_ns()
+        run_block(law.law_i, law.law_f, state.f, state.i, volts, 0, True, u)
+        best = min(best, (time.perf_counter_ns() - t0) / volts.shape[0])
+    return float(best)
+
+
+def call_ns_per_tick(spec: LawSpec, volts: np.ndarray) -> float:
+    """Median of 5 runs of one ``tick`` call per sample from a Python loop."""
+    law = compile_law(spec)
+    law_i, law_f = law.law_i, law.law_f
+    u = np.zeros(4, dtype=np.uint8)
+    rows = [volts[n] for n in range(N_CALLS)]
+    runs = []
+    for _ in range(5):
+        state = new_state()
+        f, i = state.f, state.i
+        t0 = time.perf_counter_ns()
+        for k, row in enumerate(rows):
+            tick(law_i, law_f, f, i, row, k, True, u)
+        runs.append((time.perf_counter_ns() - t0) / N_CALLS)
+    return float(np.median(runs))
+
+
+def compile_us(spec: LawSpec) -> float:
+    """Median time of validating and compiling the law from its wire form."""
+    wire = spec.model_dump()
+    samples = []
+    for _ in range(200):
+        t0 = time.perf_counter_ns()
+        compile_law(LawSpec.model_validate(wire))
+        samples.append((time.perf_counter_ns() - t0) / 1000.0)
+    return float(np.median(samples))
+
+
+@numba.njit(cache=False)
+def _driver(law_i, law_f, f, i, volts, n, u):  # type: ignore[no-untyped-def,unused-ignore]
+    for k in range(n):
+        tick(law_i, law_f, f, i, volts[k % volts.shape[0]], k, True, u)
+
+
+def allocations_per_tick(spec: LawSpec) -> float:
+    """NRT allocations of a jitted N-step driver: (count at N = 10^5 - count at N = 10) / (10^5 - 10)."""
+    law = compile_law(spec)
+    volts = _signals(1000)
+    u = np.zeros(4, dtype=np.uint8)
+    state = new_state()
+    _driver(law.law_i, law.law_f, state.f, state.i, volts, 10, u)
+    counts = []
+    for n in (10, 100_000):
+        before = rtsys.get_allocation_stats().alloc
+        _driver(law.law_i, law.law_f, state.f, state.i, volts, n, u)
+        counts.append(rtsys.get_allocation_stats().alloc - before)
+    return float(counts[1] - counts[0]) / (100_000 - 10)
+
+
+def main() -> None:
+    warm_up()
+    volts = _signals(N_BLOCK)
+    laws = {"a": law_a(), "b": law_b(), "c": law_c()}
+    for spec in laws.values():
+        block_ns_per_tick(spec, volts[:1000])
+        call_ns_per_tick(spec, volts)
+    figures = {}
+    for name, spec in laws.items():
+        figures[name] = (block_ns_per_tick(spec, volts), call_ns_per_tick(spec, volts), compile_us(spec))
+    bare = block_ns_per_tick(LawSpec(instructions=[], inputs=["s'1"]), volts)
+    print(f"law_a_effective_instructions: {len(laws['a'].effective_rows())}")
+    print(f"kernel_block_ns_per_tick: {figures['a'][0]:.0f}")
+    print(f"kernel_call_ns_per_tick: {figures['a'][1]:.0f}")
+    print(f"law_compile_us: {figures['a'][2]:.1f}")
+    print(f"allocations_per_tick: {allocations_per_tick(laws['a']):.6f}")
+    print(f"kernel_block_ns_per_tick_empty_law: {bare:.0f}")
+    print(f"kernel_block_ns_per_tick_siso_morlet: {figures['b'][0]:.0f}")
+    print(f"kernel_call_ns_per_tick_siso_morlet: {figures['b'][1]:.0f}")
+    print(f"kernel_block_ns_per_tick_4_outputs: {figures['c'][0]:.0f}")
+    print(f"kernel_call_ns_per_tick_4_outputs: {figures['c'][1]:.0f}")
+    print(f"law_compile_us_4_outputs: {figures['c'][2]:.1f}")
+
+
+if __name__ == "__main__":
+    main()
