@@ -16,7 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, model_validator
 
 from protocol.errors import ErrorCode
 from protocol.law import LawSpec
-from protocol.results import EvaluationResult
+from protocol.results import EvaluationResult, TimingStats
 
 PROTOCOL_VERSION: int = 1
 """The ``v`` of every message; the loop refuses any other with ``unsupported_version``."""
@@ -259,6 +259,11 @@ class Status(_Message):
     realtime_granted: bool = False
     fault_reason: str | None = None
     uptime_s: float = 0.0
+    run_timing: TimingStats | None = Field(default=None, description="every tick since start, all states")
+    messages_handled: int = 0
+    handle_p99_us: float = 0.0
+    handle_max_us: float = 0.0
+    dropped_sends: int = 0
 
 
 class Error(_Message):

@@ -1,1 +1,26 @@
-"""lgpc sim_plant package."""
+"""The reduced-order Ahmed-body plant (sim_plant_model.md), in numba; numpy, numba and pydantic only."""
+
+from sim_plant._jit import plant_jit
+from sim_plant.config import PlantCatalog, PlantConfig, load_plant_config
+from sim_plant.energetics import energetics
+from sim_plant.model import plant_run, plant_step
+from sim_plant.openloop import PeriodicCase, WindowMeans, evaluate_pattern, reference_j
+from sim_plant.plant import Plant, PlantArrays, PlantTrace, new_arrays
+
+__all__ = [
+    "PeriodicCase",
+    "Plant",
+    "PlantArrays",
+    "PlantCatalog",
+    "PlantConfig",
+    "PlantTrace",
+    "WindowMeans",
+    "energetics",
+    "evaluate_pattern",
+    "load_plant_config",
+    "new_arrays",
+    "plant_jit",
+    "plant_run",
+    "plant_step",
+    "reference_j",
+]

@@ -1,0 +1,392 @@
+"""The campaign configuration: one validated TOML file, the paper's values as defaults.
+
+Every section forbids unknown keys and is frozen, so a typo such as ``populaton`` is an
+error naming the key, never a silently ignored setting.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import tomllib
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from protocol.inputs import parse_input
+from protocol.law import OPERATOR_NAMES
+from learner.errors import ConfigError
+
+Probability = Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)]
+FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class LawsConfig(_Section):
+    """What a law reads and drives, and the bounds of its program (paper table 1)."""
+
+    inputs: list[str] = Field(min_length=1, max_length=256, description="input names, e.g. h1 or s'4")
+    n_outputs: Literal[1, 4] = Field(1, description="1: all four edges in unison; 4: independent edges")
+    operators: list[str] = Field(default_factory=lambda: list(OPERATOR_NAMES))
+    min_instructions: int = Field(5, ge=1, le=1000)
+    max_instructions: int = Field(30, ge=1, le=1000)
+    n_constants: int = Field(6, ge=0, le=200, description="random constants of the campaign's table")
+    constant_low: FiniteFloat = -1.0
+    constant_high: FiniteFloat = 1.0
+
+    @field_validator("inputs")
+    @classmethod
+    def _known_inputs(cls, value: list[str]) -> list[str]:
+        for position, name in enumerate(value):
+            try:
+                parse_input(name)
+            except ValueError as exc:
+                raise ValueError(f"inputs[{position}]: {exc}") from None
+        if len(set(value)) != len(value):
+            raise ValueError("inputs repeats a name; list each input once")
+        return value
+
+    @field_validator("operators")
+    @classmethod
+    def _known_operators(cls, value: list[str]) -> list[str]:
+        for position, name in enumerate(value):
+            if name not in OPERATOR_NAMES:
+                raise ValueError(
+                    f"operators[{position}] = {name!r} is not an operator; use some of {', '.join(OPERATOR_NAMES)}"
+                )
+        if not value:
+            raise ValueError(f"operators is empty; list at least one of {', '.join(OPERATOR_NAMES)}")
+        if len(set(value)) != len(value):
+            raise ValueError("operators repeats a name; list each operator once")
+        return value
+
+    @model_validator(mode="after")
+    def _bounds_ordered(self) -> LawsConfig:
+        if self.min_instructions > self.max_instructions:
+            raise ValueError(
+                f"min_instructions ({self.min_instructions}) exceeds max_instructions "
+                f"({self.max_instructions}); set min_instructions <= max_instructions"
+            )
+        if not self.constant_low < self.constant_high:
+            raise ValueError(
+                f"constant_low ({self.constant_low}) must be below constant_high ({self.constant_high})"
+            )
+        return self
+
+
+class EvolutionConfig(_Section):
+    """Population and genetic operators (paper table 1)."""
+
+    population: int = Field(50, ge=2, le=100_000)
+    tournament: int = Field(7, ge=1, le=100_000)
+    elitism: int = Field(1, ge=0, le=100_000)
+    replication: Probability = 0.1
+    crossover: Probability = 0.5
+    mutation: Probability = 0.4
+
+    @model_validator(mode="after")
+    def _consistent(self) -> EvolutionConfig:
+        total = self.replication + self.crossover + self.mutation
+        if abs(total - 1.0) > 1e-9:
+            raise ValueError(
+                f"replication + crossover + mutation = {total:g}; the three probabilities must sum to 1"
+            )
+        if self.tournament > self.population:
+            raise ValueError(
+                f"tournament ({self.tournament}) exceeds population ({self.population}); "
+                "a tournament draws distinct individuals of one generation"
+            )
+        if self.elitism >= self.population:
+            raise ValueError(
+                f"elitism ({self.elitism}) must be below population ({self.population}) "
+                "so that breeding fills at least one place"
+            )
+        return self
+
+
+class TimelineConfig(_Section):
+    """One evaluation: rest (valves OFF), the law runs, settle (not in J), window T."""
+
+    settle_s: float = Field(0.5, ge=0.0, le=600.0, allow_inf_nan=False)
+    window_s: float = Field(10.0, gt=0.0, le=3600.0, allow_inf_nan=False)
+    rest_s: float = Field(1.0, ge=0.0, le=600.0, allow_inf_nan=False, description="1 s simulated; 6 s on the rig")
+    baseline_window_s: float = Field(10.0, gt=0.0, le=3600.0, allow_inf_nan=False)
+    baseline_every_generation: bool = Field(True, description="measure the unforced flow before each generation")
+
+    @model_validator(mode="after")
+    def _baseline_long_enough(self) -> TimelineConfig:
+        if self.baseline_window_s < self.window_s:
+            raise ValueError(
+                f"baseline_window_s ({self.baseline_window_s}) is shorter than window_s "
+                f"({self.window_s}); the baseline must average at least one window"
+            )
+        return self
+
+
+class RefinementsConfig(_Section):
+    """The paper's experimental refinements (section 3.4), each switchable."""
+
+    pre_evaluation: bool = Field(True, description="penalise laws whose command is constant on the unforced trace")
+    pre_evaluation_s: float = Field(1.0, gt=0.0, le=60.0, allow_inf_nan=False)
+    penalty_cost: float = Field(10.0, gt=0.0, allow_inf_nan=False)
+    reevaluate_repeats: bool = Field(True, description="a law met again in a later generation is evaluated again")
+    average_all_evaluations: bool = Field(True, description="cost = mean of every evaluation of the law so far")
+    harmonic_equivalence: Literal["off", "report", "merge"] = Field(
+        "report", description="harmonic-only laws with identical commands: record (report) or share evaluations (merge)"
+    )
+    reevaluate_top: int = Field(5, ge=0, le=100_000)
+    reevaluations: int = Field(5, ge=0, le=1000)
+    max_reruns: int = Field(3, ge=0, le=100, description="re-runs of an invalid result before it is penalised")
+
+
+class ExpressionSeed(_Section):
+    """A law given as an expression (Heaviside implied); for 4 outputs, one or four expressions."""
+
+    expression: str | list[str]
+
+    @field_validator("expression")
+    @classmethod
+    def _not_empty(cls, value: str | list[str]) -> str | list[str]:
+        texts = [value] if isinstance(value, str) else value
+        if not texts or any(not text.strip() for text in texts):
+            raise ValueError("expression is empty; give a law such as 'h5/h8 - 0.622'")
+        return value
+
+
+class CampaignSeed(_Section):
+    """Laws taken from the last ranked generation of an earlier campaign's store."""
+
+    store: str = Field(min_length=1)
+    top: int = Field(1, ge=1, le=100_000)
+
+
+class SeedingConfig(_Section):
+    """Laws put into the first generation (always evaluated again; literals join the constant table)."""
+
+    expressions: list[ExpressionSeed] = Field(default_factory=list)
+    campaigns: list[CampaignSeed] = Field(default_factory=list)
+    periodic_grid: Literal["none", "paper", "all"] = Field(
+        "none", description="periodic forcing laws H(h_j - c): the paper's cases or every whole-sample duty"
+    )
+
+
+class StoppingConfig(_Section):
+    """When to stop; checked after each generation (the first criterion met ends the campaign).
+
+    TOML has no null: 0 disables a count or budget criterion; leave ``target_j`` out to disable it.
+    """
+
+    generations: int = Field(5, ge=0, le=100_000, description="generations to run (0: no limit)")
+    target_j: FiniteFloat | None = Field(None, description="stop once the best cost is at or below this J")
+    no_improvement_generations: int = Field(0, ge=0, le=100_000, description="stop after k generations without improvement")
+    min_improvement: float = Field(0.0, ge=0.0, allow_inf_nan=False, description="what counts as an improvement of J")
+    max_evaluations: int = Field(0, ge=0, description="evaluation budget (0: none)")
+    max_wall_time_s: float = Field(0.0, ge=0.0, allow_inf_nan=False, description="wall-time budget over all runs (0: none)")
+
+    @model_validator(mode="after")
+    def _ends(self) -> StoppingConfig:
+        if not (self.generations or self.no_improvement_generations or self.max_evaluations or self.max_wall_time_s):
+            raise ValueError(
+                "no stopping criterion bounds the campaign; set generations, "
+                "no_improvement_generations, max_evaluations or max_wall_time_s above 0"
+            )
+        return self
+
+
+class TracesConfig(_Section):
+    """Sensor traces kept in the store: a short one per evaluation, full ones for the best laws."""
+
+    short_s: float = Field(1.0, ge=0.0, le=60.0, allow_inf_nan=False, description="0 keeps none")
+    short_for_reevaluations: bool = Field(False, description="also keep short traces of the top-N re-evaluations")
+    full_top: int = Field(1, ge=0, le=1000, description="best laws per generation whose re-evaluation keeps the full window")
+    compression_level: int = Field(1, ge=0, le=9)
+
+
+class PlantSection(_Section):
+    """Simulated-plant overrides for batch evaluators (names of sim_plant.config.PlantConfig)."""
+
+    overrides: dict[str, Any] = Field(default_factory=dict)
+
+    @field_validator("overrides")
+    @classmethod
+    def _valid_plant(cls, value: dict[str, Any]) -> dict[str, Any]:
+        from sim_plant.config import PlantConfig
+
+        try:
+            PlantConfig().with_overrides(**value)
+        except (ValidationError, TypeError, ValueError) as exc:
+            raise ValueError(f"plant override rejected: {_first_line(exc)}") from None
+        return value
+
+
+class CampaignConfig(_Section):
+    """A whole campaign: the law class, evolution, timeline, refinements, seeding, stopping."""
+
+    preset: str | None = Field(None, description="name of the preset these values started from")
+    description: str = ""
+    laws: LawsConfig
+    evolution: EvolutionConfig = Field(default_factory=EvolutionConfig)
+    timeline: TimelineConfig = Field(default_factory=TimelineConfig)
+    refinements: RefinementsConfig = Field(default_factory=RefinementsConfig)
+    seeding: SeedingConfig = Field(default_factory=SeedingConfig)
+    stopping: StoppingConfig = Field(default_factory=StoppingConfig)
+    traces: TracesConfig = Field(default_factory=TracesConfig)
+    plant: PlantSection = Field(default_factory=PlantSection)
+
+    @model_validator(mode="after")
+    def _seeding_fits(self) -> CampaignConfig:
+        if self.seeding.periodic_grid != "none":
+            if self.laws.n_outputs != 1:
+                raise ValueError("seeding.periodic_grid needs laws.n_outputs = 1 (periodic forcing drives all edges)")
+            missing = [f"h{j}" for j in range(1, 10) if f"h{j}" not in self.laws.inputs]
+            if missing:
+                raise ValueError(f"seeding.periodic_grid needs harmonic inputs {missing} in laws.inputs")
+            if "-" not in self.laws.operators:
+                raise ValueError("seeding.periodic_grid builds H(h_j - c): laws.operators must include '-'")
+        return self
+
+    def fingerprint(self, ignore_stopping: bool = True) -> str:
+        """Hash of everything that shapes the campaign (stopping criteria may change on resume)."""
+        data = self.model_dump(mode="json")
+        if ignore_stopping:
+            data.pop("stopping")
+        data.pop("description")
+        return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:32]
+
+    def to_json(self) -> str:
+        """Canonical JSON (the store keeps it)."""
+        return json.dumps(self.model_dump(mode="json"), sort_keys=True)
+
+
+def _first_line(exc: BaseException) -> str:
+    if isinstance(exc, ValidationError):
+        return format_validation_error(exc, prefix="plant.overrides")
+    return str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+
+
+def format_validation_error(exc: ValidationError, prefix: str = "") -> str:
+    """One line per problem: ``section.key: what is wrong`` (unknown keys named as such)."""
+    lines = []
+    for error in exc.errors():
+        location = ".".join(str(part) for part in error["loc"] if part != "__root__")
+        if prefix:
+            location = f"{prefix}.{location}" if location else prefix
+        message = error["msg"]
+        if error["type"] == "extra_forbidden":
+            message = "unknown key (check the spelling; `lgpc config --preset NAME` lists every key)"
+        elif message.startswith("Value error, "):
+            message = message[len("Value error, ") :]
+        lines.append(f"{location or 'config'}: {message}")
+    return "\n".join(lines)
+
+
+def merge_tables(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
+    """Deep merge of TOML tables: keys of ``override`` win; nested tables merge."""
+    merged = dict(base)
+    for key, value in override.items():
+        if isinstance(value, dict) and isinstance(merged.get(key), dict):
+            merged[key] = merge_tables(merged[key], value)
+        else:
+            merged[key] = value
+    return merged
+
+
+def validate_config(data: dict[str, Any], source: str = "config") -> CampaignConfig:
+    """Validate a mapping; raise ConfigError naming every bad key or value."""
+    try:
+        return CampaignConfig.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(f"{source} is invalid:\n{format_validation_error(exc)}") from None
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """Read a TOML file; raise ConfigError for a missing file or bad syntax."""
+    file = Path(path)
+    if not file.is_file():
+        raise ConfigError(f"config file {str(file)!r} does not exist")
+    try:
+        with file.open("rb") as handle:
+            return tomllib.load(handle)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"config file {str(file)!r} is not valid TOML: {exc}") from None
+    except OSError as exc:
+        raise ConfigError(f"cannot read config file {str(file)!r}: {exc.strerror}") from None
+
+
+def load_config(path: str | Path | None = None, preset: str | None = None) -> CampaignConfig:
+    """A preset's defaults, overridden by a TOML file (which may itself name the preset)."""
+    from learner.presets import preset_data
+
+    data: dict[str, Any] = read_toml(path) if path is not None else {}
+    named = data.get("preset")
+    if preset is not None and named is not None and str(named).lower() != preset.lower():
+        raise ConfigError(
+            f"--preset {preset} conflicts with preset = {named!r} in {path}; give one of them"
+        )
+    name = preset or named
+    if name is None and path is None:
+        raise ConfigError("give --preset NAME or --config FILE")
+    base = preset_data(str(name)) if name is not None else {}
+    source = f"config file {str(path)!r}" if path is not None else f"preset {name}"
+    return validate_config(merge_tables(base, data), source)
+
+
+def toml_dumps(data: dict[str, Any]) -> str:
+    """TOML text of a nested mapping of scalars, lists and tables (arrays of tables for lists of maps)."""
+    lines: list[str] = []
+    _emit_table(lines, [], data)
+    return "\n".join(lines).strip() + "\n"
+
+
+def _emit_table(lines: list[str], path: list[str], table: dict[str, Any]) -> None:
+    scalars = {k: v for k, v in table.items() if v is not None and not _is_table(v) and not _is_table_array(v)}
+    for key, value in scalars.items():
+        lines.append(f"{_key(key)} = {_value(value)}")
+    for key, value in table.items():
+        if value is None:
+            lines.append(f"# {_key(key)} = (unset)")
+    for key, value in table.items():
+        if _is_table(value):
+            lines.append("")
+            lines.append(f"[{'.'.join(_key(p) for p in [*path, key])}]")
+            _emit_table(lines, [*path, key], value)
+        elif _is_table_array(value):
+            for item in value:
+                lines.append("")
+                lines.append(f"[[{'.'.join(_key(p) for p in [*path, key])}]]")
+                _emit_table(lines, [*path, key], item)
+
+
+def _is_table(value: Any) -> bool:
+    return isinstance(value, dict)
+
+
+def _is_table_array(value: Any) -> bool:
+    return isinstance(value, list) and bool(value) and all(isinstance(item, dict) for item in value)
+
+
+def _key(key: str) -> str:
+    return key if key.replace("_", "").replace("-", "").isalnum() else json.dumps(key)
+
+
+def _value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            raise ValueError(f"TOML cannot hold {value!r}")
+        return repr(value)
+    if isinstance(value, str):
+        return json.dumps(value, ensure_ascii=False)
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_value(item) for item in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{_key(k)} = {_value(v)}" for k, v in value.items()) + "}"
+    raise ValueError(f"TOML cannot hold {type(value).__name__}")

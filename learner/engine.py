@@ -1,0 +1,498 @@
+"""The LGPC campaign: generations of laws evaluated, ranked and bred, with the paper's refinements.
+
+The campaign is a deterministic function of (config, seed, recorded evaluations): every
+random choice comes from one generator seeded with the campaign seed, every evaluation
+seed from (campaign seed, evaluation index). Restarting on an existing store replays the
+recorded evaluations and carries on where the store ends.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from learner.breeding import Ranked, breed
+from learner.config import CampaignConfig
+from learner.errors import ConfigError, ReplayDivergenceError, StoreError
+from learner.evaluators.base import BaselineRef, Evaluator, Timeline
+from learner.ledger import Ledger, Outcome, Request
+from learner.laws import effective_law
+from learner.lgp import LawShape, campaign_constants, random_law
+from learner.preeval import CommandRunner, actuation_key, harmonic_commands, reads_only_harmonics, verdict_of
+from learner.seeding import build_seeds, seed_sources
+from learner.stopping import StopDecision, should_stop
+from learner.store import CampaignStore, IndividualRow, LawRow, RankingRow
+from protocol.constants import N_SENSORS, SAMPLE_RATE_HZ
+from protocol.law import LawSpec
+from rt_loop.compile import CompiledLaw, compile_law
+
+STATUS_EVALUATED = "evaluated"
+STATUS_CONSTANT = "penalized_constant"
+STATUS_INVALID = "penalized_invalid"
+
+
+@dataclass
+class Individual:
+    """One member of a generation, with what the campaign derived from its law."""
+
+    position: int
+    law: LawSpec
+    operator: str
+    parents: tuple[tuple[int, int], ...]
+    origin: str | None
+    compiled: CompiledLaw
+    law_hash: str
+    merge_key: str
+    harmonic_only: bool
+    actuation: str | None
+    preeval: str
+
+
+@dataclass(frozen=True)
+class Standing:
+    """A merge key's cost in one generation."""
+
+    cost: float
+    n_evaluations: int
+    std: float | None
+    status: str
+
+
+@dataclass
+class GenerationReport:
+    """What one generation did, for progress, logs and the benchmark."""
+
+    generation: int
+    best_cost: float
+    best_hash: str
+    best_position: int
+    evaluations: int
+    penalized: int
+    distinct: int
+    wall_s: float
+    overhead_s: float
+    replayed: int
+
+
+@dataclass
+class CampaignResult:
+    """The campaign's outcome: the final ranking's best laws and why it stopped."""
+
+    generations: int
+    stop_reason: str
+    best_cost: float
+    best_hash: str
+    best_law: LawSpec
+    evaluations: int
+    reports: list[GenerationReport] = field(default_factory=list)
+
+
+@dataclass
+class _Memo:
+    """Per-law facts computed once per campaign (pre-evaluation depends on the trace too)."""
+
+    compiled: CompiledLaw
+    harmonic_only: bool
+    actuation: str | None
+    harmonic_verdict: str | None
+
+
+class Campaign:
+    """Runs (or resumes) one campaign on a store through one evaluator."""
+
+    def __init__(
+        self,
+        config: CampaignConfig,
+        seed: int,
+        store: CampaignStore,
+        evaluator: Evaluator,
+        *,
+        command: str = "",
+        on_outcome: Callable[[Outcome], None] | None = None,
+        on_generation: Callable[[GenerationReport], None] | None = None,
+        on_generation_start: Callable[[int, int], None] | None = None,
+        render_expressions: bool = True,
+    ) -> None:
+        self.config = config
+        self.seed = int(seed)
+        self.store = store
+        self.evaluator = evaluator
+        self.command = command
+        self.on_generation = on_generation
+        self.on_generation_start = on_generation_start
+        self.render_expressions = render_expressions
+        self.ledger = Ledger(store, evaluator, self.seed, on_outcome)
+        self.runner = CommandRunner()
+        self.rng = np.random.default_rng(self.seed)
+        self.timeline = Timeline(
+            settle_s=config.timeline.settle_s, window_s=config.timeline.window_s,
+            rest_s=config.timeline.rest_s, baseline_window_s=config.timeline.baseline_window_s,
+        )
+        self._memo: dict[str, _Memo] = {}
+        self._preeval_memo: dict[tuple[str, int], str] = {}
+        self._history: dict[str, list[tuple[int, float]]] = {}
+        self._baseline: BaselineRef | None = None
+        self._baseline_idx: int | None = None
+        self._trace: np.ndarray | None = None
+        self._trace_idx: int | None = None
+        self.reports: list[GenerationReport] = []
+        self.overhead_s = 0.0
+
+    # ----- set-up ------------------------------------------------------------------------
+
+    def _identity(self) -> dict[str, str]:
+        return {
+            "campaign_seed": str(self.seed),
+            "config_json": self.config.to_json(),
+            "config_fingerprint": self.config.fingerprint(),
+            "preset": self.config.preset or "",
+        }
+
+    def _open(self) -> None:
+        """Write the campaign's identity, or check that this command matches the stored one."""
+        if self.store.initialise(self._identity()):
+            return
+        meta = self.store.meta()
+        if meta.get("campaign_seed") != str(self.seed):
+            raise StoreError(
+                f"store {str(self.store.path)!r} holds campaign seed {meta.get('campaign_seed')}; this command "
+                f"gives seed {self.seed}. Resume with --seed {meta.get('campaign_seed')} or use a new --store"
+            )
+        if meta.get("config_fingerprint") != self.config.fingerprint():
+            stored = json.loads(meta.get("config_json", "{}"))
+            differences = _differences(stored, json.loads(self.config.to_json()))
+            raise StoreError(
+                f"store {str(self.store.path)!r} was made with another configuration ("
+                + "; ".join(differences[:8])
+                + "). Only [stopping] may change on resume; use the stored configuration or a new --store"
+            )
+        if meta.get("config_json") != self.config.to_json():
+            self.store.set_meta("config_json", self.config.to_json())
+
+    def _shape(self, literals: list[float]) -> LawShape:
+        laws = self.config.laws
+        constants = campaign_constants(self.rng, laws.n_constants, laws.constant_low, laws.constant_high, literals)
+        return LawShape(
+            inputs=tuple(laws.inputs), constants=tuple(constants), n_outputs=laws.n_outputs,
+            operators=tuple(laws.operators), min_instructions=laws.min_instructions,
+            max_instructions=laws.max_instructions,
+        )
+
+    # ----- the campaign ------------------------------------------------------------------
+
+    def run(self) -> CampaignResult:
+        """Run generations until a stopping criterion holds; return the final best law."""
+        self._open()
+        self.store.begin_run(self.command, self.evaluator.description)
+        sources = seed_sources(self.config)
+        literals = [value for source in sources for value in source.literals]
+        self.shape = self._shape(literals)
+        self.store.set_meta("constant_table", json.dumps(list(self.shape.constants)))
+        seeds = build_seeds(self.rng, sources, self.shape)
+        population_size = self.config.evolution.population
+        if len(seeds) > population_size:
+            raise ConfigError(
+                f"{len(seeds)} seed laws do not fit a population of {population_size}; "
+                "raise evolution.population or seed fewer laws"
+            )
+        offspring = [(seed.law, seed.operator, (), seed.origin) for seed in seeds]
+        offspring += [
+            (random_law(self.rng, self.shape), "random", (), None) for _ in range(population_size - len(seeds))
+        ]
+        self._measure_baseline(generation=0)
+        generation = 1
+        stop: StopDecision | None = None
+        try:
+            while True:
+                started = time.perf_counter()
+                waited = self.ledger.stats.wait_s
+                replayed = self.ledger.stats.replayed
+                individuals = self._start_generation(generation, offspring)
+                if generation > 1 and self.config.timeline.baseline_every_generation:
+                    self._measure_baseline(generation)
+                self.store.set_generation_baseline(generation, self._baseline_idx or 0)
+                ranking, standings = self._evaluate_generation(generation, individuals)
+                n_evaluations = self.ledger.next_index
+                rows = self._ranking_rows(ranking, standings)
+                self.store.record_ranking(generation, rows, n_evaluations)
+                best = ranking[0]
+                report = GenerationReport(
+                    generation, rows[0].cost, best.law_hash, best.position, n_evaluations,
+                    sum(1 for r in rows if r.status != STATUS_EVALUATED), len(standings),
+                    0.0, 0.0, self.ledger.stats.replayed - replayed,
+                )
+                self.reports.append(report)
+                rendering = 0.0
+                if self.render_expressions:
+                    before = time.perf_counter()
+                    self._render([ind.law_hash for ind in ranking[:5]])
+                    rendering = time.perf_counter() - before
+                stop = should_stop(
+                    self.config.stopping, generation, [r.best_cost for r in self.reports], n_evaluations,
+                    self._evaluations_per_generation(), self.store.elapsed_s(),
+                    next_generation_recorded=self.store.generation_row(generation + 1) is not None,
+                )
+                if stop.stop:
+                    self.store.record_stop(generation, stop.reason)
+                    self._finish_report(report, started, waited, rendering)
+                    break
+                ranked = [Ranked(i + 1, ind.position, generation, ind.law) for i, ind in enumerate(ranking)]
+                children = breed(self.rng, ranked, self.shape, self.config.evolution)
+                offspring = [(c.law, c.operator, c.parents, None) for c in children]
+                self._finish_report(report, started, waited, rendering)
+                generation += 1
+        finally:
+            self.store.touch_run("stopped" if stop is not None and stop.stop else "interrupted")
+        if self.render_expressions:
+            self._render(None)
+        return CampaignResult(
+            generations=generation, stop_reason=stop.reason, best_cost=self.reports[-1].best_cost,
+            best_hash=self.reports[-1].best_hash, best_law=ranking[0].law, evaluations=self.ledger.next_index,
+            reports=self.reports,
+        )
+
+    def _finish_report(self, report: GenerationReport, started: float, waited: float, rendering: float) -> None:
+        """Wall time of the generation; overhead = that minus waiting on the evaluator and rendering."""
+        report.wall_s = time.perf_counter() - started
+        report.overhead_s = report.wall_s - (self.ledger.stats.wait_s - waited) - rendering
+        if self.on_generation is not None:
+            self.on_generation(report)
+
+    def _evaluations_per_generation(self) -> int:
+        if len(self.reports) < 2:
+            return self.reports[-1].evaluations if self.reports else 0
+        return self.reports[-1].evaluations - self.reports[-2].evaluations
+
+    # ----- baselines and pre-evaluation ---------------------------------------------------
+
+    def _measure_baseline(self, generation: int) -> None:
+        refinements = self.config.refinements
+        samples = int(round(max(self.config.traces.short_s, refinements.pre_evaluation_s if refinements.pre_evaluation else 0.0)
+                            * SAMPLE_RATE_HZ))
+        request = self.ledger.request(
+            "baseline", "baseline", generation, self.timeline, short_trace_samples=samples,
+            plant_overrides=self.config.plant.overrides,
+        )
+        outcome = self.ledger.run([request], want_trace=True)[request.task.index]
+        if not outcome.valid:
+            for _ in range(refinements.max_reruns):
+                request = self.ledger.request(
+                    "baseline", "baseline_rerun", generation, self.timeline, short_trace_samples=samples,
+                    plant_overrides=self.config.plant.overrides,
+                )
+                outcome = self.ledger.run([request], want_trace=True)[request.task.index]
+                if outcome.valid:
+                    break
+        self._baseline = BaselineRef(mean_cp=outcome.mean_cp, baseline_id=f"eval-{outcome.index}")
+        self._baseline_idx = outcome.index
+        if refinements.pre_evaluation:
+            self._set_trace(outcome)
+
+    def _set_trace(self, outcome: Outcome) -> None:
+        trace = outcome.trace
+        if trace is None:
+            raise StoreError(
+                f"baseline evaluation {outcome.index} came without its unforced trace; pre-evaluation needs it "
+                "(turn refinements.pre_evaluation off, or use an evaluator that records baseline traces)"
+            )
+        n = min(trace.n_samples, int(round(self.config.refinements.pre_evaluation_s * SAMPLE_RATE_HZ)))
+        cp = np.ascontiguousarray(trace.cp_array()[:n, :N_SENSORS], dtype=np.float64)
+        self._trace = cp
+        self._trace_idx = outcome.index
+
+    def _facts(self, law: LawSpec) -> tuple[str, _Memo]:
+        compiled = compile_law(law)
+        law_hash = compiled.law_hash
+        memo = self._memo.get(law_hash)
+        if memo is None:
+            harmonic_only = reads_only_harmonics(compiled.inputs_read)
+            actuation = None
+            verdict = None
+            if harmonic_only:
+                u = harmonic_commands(self.runner, compiled)
+                verdict = verdict_of(u, compiled.n_outputs).verdict
+                if self.config.refinements.harmonic_equivalence != "off":
+                    actuation = actuation_key(u, compiled.n_outputs)
+            memo = _Memo(compiled, harmonic_only, actuation, verdict)
+            self._memo[law_hash] = memo
+        return law_hash, memo
+
+    def _preevaluate(self, law_hash: str, memo: _Memo) -> str:
+        if not self.config.refinements.pre_evaluation:
+            return "skipped"
+        if memo.harmonic_verdict is not None:
+            return memo.harmonic_verdict
+        key = (law_hash, self._trace_idx or 0)
+        verdict = self._preeval_memo.get(key)
+        if verdict is None:
+            assert self._trace is not None
+            verdict = verdict_of(self.runner.commands(memo.compiled, self._trace), memo.compiled.n_outputs).verdict
+            self._preeval_memo[key] = verdict
+        return verdict
+
+    # ----- one generation ----------------------------------------------------------------
+
+    def _start_generation(
+        self, generation: int, offspring: list[tuple[LawSpec, str, tuple[tuple[int, int], ...], str | None]]
+    ) -> list[Individual]:
+        state = json.dumps(self.rng.bit_generator.state, sort_keys=True)
+        individuals: list[Individual] = []
+        for position, (law, operator, parents, origin) in enumerate(offspring):
+            law_hash, memo = self._facts(law)
+            merge_key = law_hash
+            if memo.actuation is not None and self.config.refinements.harmonic_equivalence == "merge":
+                merge_key = memo.actuation
+            individuals.append(Individual(
+                position, law, operator, parents, origin, memo.compiled, law_hash, merge_key,
+                memo.harmonic_only, memo.actuation, self._preevaluate(law_hash, memo),
+            ))
+        if self.on_generation_start is not None:
+            self.on_generation_start(generation, len(individuals))
+        stored = self.store.generation_row(generation)
+        if stored is not None:
+            hashes = self.store.individual_hashes(generation)
+            if stored["rng_state"] != state or hashes != [ind.law_hash for ind in individuals]:
+                raise ReplayDivergenceError(
+                    f"generation {generation} in {str(self.store.path)!r} differs from what this run bred "
+                    "(another lgpc version or configuration wrote it); resume with the same ones or use a new --store"
+                )
+            return individuals
+        laws: dict[str, LawRow] = {}
+        for ind in individuals:
+            if ind.law_hash not in laws:
+                laws[ind.law_hash] = LawRow(
+                    ind.law_hash, effective_law(ind.law).model_dump_json(), ind.compiled.n_effective,
+                    list(ind.compiled.inputs_read), ind.harmonic_only, ind.actuation, generation,
+                )
+        rows = [
+            IndividualRow(generation, ind.position, ind.law_hash, ind.merge_key, ind.law.model_dump_json(),
+                          len(ind.law.instructions), ind.operator, [list(p) for p in ind.parents],  # type: ignore[misc]
+                          ind.origin, ind.preeval)
+            for ind in individuals
+        ]
+        self.store.start_generation(generation, state, laws.values(), rows)
+        return individuals
+
+    def _law_request(self, generation: int, ind: Individual, purpose: str, *, full_trace: bool = False) -> Request:
+        traces = self.config.traces
+        keep_short = purpose != "reevaluation" or traces.short_for_reevaluations
+        return self.ledger.request(
+            "law", purpose, generation, self.timeline, law=effective_law(ind.law), law_hash=ind.law_hash,
+            merge_key=ind.merge_key, baseline=self._baseline, baseline_idx=self._baseline_idx,
+            short_trace_samples=int(round(traces.short_s * SAMPLE_RATE_HZ)) if keep_short else 0,
+            full_trace=full_trace, plant_overrides=self.config.plant.overrides, n_outputs=self.config.laws.n_outputs,
+        )
+
+    def _run_with_reruns(self, generation: int, requests: list[tuple[Request, Individual]]) -> None:
+        """Evaluate; re-run invalid results (bounded); record valid J values by merge key."""
+        pending = requests
+        for attempt in range(self.config.refinements.max_reruns + 1):
+            if not pending:
+                return
+            outcomes = self.ledger.run([request for request, _ in pending])
+            retry: list[tuple[Request, Individual]] = []
+            for request, ind in pending:
+                outcome = outcomes[request.task.index]
+                if outcome.valid and outcome.j is not None and math.isfinite(outcome.j):
+                    self._history.setdefault(ind.merge_key, []).append((generation, outcome.j))
+                elif attempt < self.config.refinements.max_reruns:
+                    retry.append((self._law_request(generation, ind, "rerun"), ind))
+            pending = retry
+
+    def _standing(self, generation: int, ind: Individual) -> Standing:
+        penalty = self.config.refinements.penalty_cost
+        if ind.preeval in ("constant_off", "constant_on"):
+            return Standing(penalty, 0, None, STATUS_CONSTANT)
+        values = self._history.get(ind.merge_key, [])
+        if not self.config.refinements.average_all_evaluations:
+            current = [j for g, j in values if g == generation]
+            values = [(generation, j) for j in current] if current else values
+        if not values:
+            return Standing(penalty, 0, None, STATUS_INVALID)
+        js = np.array([j for _, j in values], dtype=np.float64)
+        std = float(js.std(ddof=1)) if js.size > 1 else None
+        return Standing(float(js.mean()), int(js.size), std, STATUS_EVALUATED)
+
+    def _rank(self, generation: int, individuals: list[Individual]) -> tuple[list[Individual], dict[str, Standing]]:
+        standings = {ind.merge_key: self._standing(generation, ind) for ind in individuals}
+        ranking = sorted(individuals, key=lambda ind: (standings[ind.merge_key].cost, ind.position))
+        return ranking, standings
+
+    def _evaluate_generation(
+        self, generation: int, individuals: list[Individual]
+    ) -> tuple[list[Individual], dict[str, Standing]]:
+        refinements = self.config.refinements
+        first: list[tuple[Request, Individual]] = []
+        seen: set[str] = set()
+        for ind in individuals:
+            if ind.preeval in ("constant_off", "constant_on") or ind.merge_key in seen:
+                continue
+            seen.add(ind.merge_key)
+            if not refinements.reevaluate_repeats and self._history.get(ind.merge_key):
+                continue
+            first.append((self._law_request(generation, ind, "first"), ind))
+        self._run_with_reruns(generation, first)
+        ranking, standings = self._rank(generation, individuals)
+        top: list[Individual] = []
+        for ind in ranking:
+            if len(top) == refinements.reevaluate_top:
+                break
+            if standings[ind.merge_key].status == STATUS_EVALUATED and all(t.merge_key != ind.merge_key for t in top):
+                top.append(ind)
+        repeats: list[tuple[Request, Individual]] = []
+        for place, ind in enumerate(top):
+            for repeat in range(refinements.reevaluations):
+                full = repeat == 0 and place < self.config.traces.full_top
+                repeats.append((self._law_request(generation, ind, "reevaluation", full_trace=full), ind))
+        self._run_with_reruns(generation, repeats)
+        return self._rank(generation, individuals)
+
+    def _ranking_rows(self, ranking: list[Individual], standings: dict[str, Standing]) -> list[RankingRow]:
+        return [
+            RankingRow(rank + 1, ind.position, ind.law_hash, ind.merge_key, standings[ind.merge_key].cost,
+                       standings[ind.merge_key].n_evaluations, standings[ind.merge_key].std,
+                       standings[ind.merge_key].status)
+            for rank, ind in enumerate(ranking)
+        ]
+
+    # ----- expressions (lazily, outside the evaluation path) -------------------------------
+
+    def _render(self, hashes: list[str] | None) -> None:
+        render_pending_expressions(self.store, hashes)
+
+
+def render_pending_expressions(store: CampaignStore, hashes: list[str] | None = None) -> int:
+    """Render exact and simplified expressions of laws that lack them (all, or the given hashes)."""
+    from learner.lgp import exact_expression, simplified_expression
+
+    pending = store.laws_without_expressions()
+    if hashes is not None:
+        wanted = set(hashes)
+        pending = [(h, text) for h, text in pending if h in wanted]
+    rendered = []
+    for law_hash, text in pending:
+        law = LawSpec.model_validate_json(text)
+        rendered.append((law_hash, exact_expression(law), simplified_expression(law)))
+    if rendered:
+        store.set_expressions(rendered)
+    return len(rendered)
+
+
+def _differences(stored: dict[str, object], current: dict[str, object], prefix: str = "") -> list[str]:
+    """``key: stored -> current`` for every differing leaf (stopping excluded)."""
+    found: list[str] = []
+    for key in sorted(set(stored) | set(current)):
+        if not prefix and key in ("stopping", "description"):
+            continue
+        a, b = stored.get(key), current.get(key)
+        if isinstance(a, dict) and isinstance(b, dict):
+            found += _differences(a, b, f"{prefix}{key}.")
+        elif a != b:
+            found.append(f"{prefix}{key}: {a!r} -> {b!r}")
+    return found
+

@@ -1,0 +1,96 @@
+"""Pre-evaluation and harmonic equivalence: a law's commands computed by the one tick kernel.
+
+Pre-evaluation runs a law on the latest unforced trace: a command that never changes
+(always OFF or always ON) earns a penalty without costing rig time. Laws of harmonics
+only are open-loop, so their commands depend on the sample index alone; two of them
+whose commands agree over a common period of their harmonics are the same actuation.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import dataclass
+from functools import reduce
+
+import numpy as np
+from numpy.typing import NDArray
+
+from protocol.constants import N_SENSORS, N_VALVE_LINES
+from protocol.inputs import InputKind, parse_input
+from rt_loop.compile import CompiledLaw
+from rt_loop.features import harmonic_periods
+from rt_loop.kernel import KernelState, new_state, run_block
+
+_PERIODS = [int(p) for p in harmonic_periods()]
+EQUIVALENCE_SAMPLES = 2 * reduce(math.lcm, _PERIODS, 1)
+"""Samples compared for harmonic equivalence: two periods common to every h_j (2 x 600) from k = 0."""
+
+
+@dataclass(frozen=True)
+class PreEvaluation:
+    """What the kernel said of a law: constant command (and which), or varying."""
+
+    verdict: str
+    """'varying', 'constant_off' or 'constant_on'."""
+
+    @property
+    def constant(self) -> bool:
+        """True for a command that never changes."""
+        return self.verdict != "varying"
+
+
+class CommandRunner:
+    """Runs compiled laws through the kernel from a fresh state, reusing one state buffer."""
+
+    def __init__(self) -> None:
+        self._template = new_state()
+        self._state = KernelState(f=self._template.f.copy(), i=self._template.i.copy())
+        self._zeros = np.zeros((0, N_SENSORS), dtype=np.float64)
+
+    def commands(self, law: CompiledLaw, cp: NDArray[np.float64]) -> NDArray[np.uint8]:
+        """Valve lines (N x 4) the law applies over the rows of ``cp`` (k = 0, 1, ...)."""
+        state = self._state
+        state.f[:] = self._template.f
+        state.i[:] = self._template.i
+        u = np.zeros((cp.shape[0], N_VALVE_LINES), dtype=np.uint8)
+        run_block(law.law_i, law.law_f, state.f, state.i, cp, 0, True, u)
+        return u
+
+    def zeros(self, n_samples: int) -> NDArray[np.float64]:
+        """An all-zero sensor block (harmonic-only laws do not read it)."""
+        if self._zeros.shape[0] < n_samples:
+            self._zeros = np.zeros((n_samples, N_SENSORS), dtype=np.float64)
+        return self._zeros[:n_samples]
+
+
+def verdict_of(u: NDArray[np.uint8], n_outputs: int) -> PreEvaluation:
+    """Constant when no line the law drives ever changes."""
+    lines = u[:, : (N_VALVE_LINES if n_outputs == N_VALVE_LINES else 1)]
+    if lines.shape[0] == 0 or np.all(lines == lines[0]):
+        return PreEvaluation("constant_on" if lines.shape[0] and lines[0].any() else "constant_off")
+    return PreEvaluation("varying")
+
+
+def common_period(inputs_read: tuple[str, ...] | list[str]) -> int:
+    """Least common multiple of the periods (samples) of the harmonics read; 1 when none."""
+    periods = [_PERIODS[parse_input(name).index] for name in inputs_read]
+    return reduce(math.lcm, periods, 1)
+
+
+def reads_only_harmonics(inputs_read: tuple[str, ...] | list[str]) -> bool:
+    """True when every input the effective law reads is an h_j (an open-loop forcing)."""
+    return all(parse_input(name).kind is InputKind.HARMONIC for name in inputs_read)
+
+
+def harmonic_commands(runner: CommandRunner, law: CompiledLaw) -> NDArray[np.uint8]:
+    """The commands of a harmonic-only law over EQUIVALENCE_SAMPLES from k = 0 (settling included)."""
+    return runner.commands(law, runner.zeros(EQUIVALENCE_SAMPLES))
+
+
+def actuation_key(u: NDArray[np.uint8], n_outputs: int) -> str:
+    """Identity of an open-loop actuation: a hash of the commands of the lines the law drives."""
+    lines = np.ascontiguousarray(u[:, : (N_VALVE_LINES if n_outputs == N_VALVE_LINES else 1)])
+    digest = hashlib.blake2b(lines.tobytes(), digest_size=12)
+    digest.update(str(lines.shape).encode())
+    return "act:" + digest.hexdigest()

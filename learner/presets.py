@@ -1,0 +1,133 @@
+"""Presets for the input classes of the paper's figure "Synthesis", each with its own bounds.
+
+A preset is a plain TOML table; a config file overrides any part of it. Instruction
+bounds are the paper's 5..30 except where it says otherwise (SIMO: 20..50).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from learner.errors import ConfigError
+
+HARMONICS = [f"h{j}" for j in range(1, 10)]
+FLUCTUATIONS = [f"s'{i}" for i in range(1, 13)]
+MORLET_S4 = [f"shat4_{k}" for k in range(1, 6)] + ["sbar4", "s'4"]
+
+BEST_SIMFF = "h5/h8 - 0.622"
+BEST_SIMO = "tanh(tanh(s'4)) - 0.1"
+BEST_SISO = "tanh(shat4_4) - 0.13"
+
+
+def _sipf() -> dict[str, Any]:
+    from learner.periodic import periodic_grid
+
+    cases = len(periodic_grid("paper"))
+    return {
+        "description": (
+            "SIPF: the periodic-forcing reference, H(h_j - c) at the paper's (St_H, duty) cases; "
+            "one generation, the best five re-evaluated"
+        ),
+        "laws": {"inputs": HARMONICS, "min_instructions": 1, "max_instructions": 1},
+        "evolution": {"population": cases, "tournament": min(7, cases)},
+        "seeding": {"periodic_grid": "paper"},
+        "stopping": {"generations": 1},
+    }
+
+
+_PRESETS: dict[str, tuple[str, Any]] = {
+    "SIPF": ("SIPF", _sipf),
+    "SIMFF": (
+        "SIMFF",
+        lambda: {
+            "description": "SIMFF: single-input multi-frequency forcing b = K(h1..h9) (paper section 5)",
+            "laws": {"inputs": HARMONICS},
+        },
+    ),
+    "SIMO": (
+        "SIMO",
+        lambda: {
+            "description": "SIMO: one command from the fluctuations s'1..s'12 (paper section 6.1)",
+            "laws": {"inputs": FLUCTUATIONS, "min_instructions": 20, "max_instructions": 50},
+        },
+    ),
+    "SISO": (
+        "SISO",
+        lambda: {
+            "description": "SISO: one command from s4 through the Morlet filters, sbar4 and s'4 (paper 6.2, appendix B)",
+            "laws": {"inputs": MORLET_S4},
+        },
+    ),
+    "GENERALIZED": (
+        "generalized",
+        lambda: {
+            "description": "generalized non-autonomous SIMO: s'1..s'12 and h1..h9 (paper section 6.3)",
+            "laws": {"inputs": FLUCTUATIONS + HARMONICS, "min_instructions": 20, "max_instructions": 50},
+        },
+    ),
+    "MIMFF": (
+        "MIMFF",
+        lambda: {
+            "description": "MIMFF: four independent edges from h1..h9, seeded with the best SIMFF law",
+            "laws": {"inputs": HARMONICS, "n_outputs": 4},
+            "seeding": {"expressions": [{"expression": BEST_SIMFF}]},
+        },
+    ),
+    "MIMO": (
+        "MIMO",
+        lambda: {
+            "description": "MIMO: four independent edges from s'1..s'12, seeded with the best SIMO law",
+            "laws": {"inputs": FLUCTUATIONS, "n_outputs": 4, "min_instructions": 20, "max_instructions": 50},
+            "seeding": {"expressions": [{"expression": BEST_SIMO}]},
+        },
+    ),
+    "MISO": (
+        "MISO",
+        lambda: {
+            "description": "MISO: four independent edges from the Morlet-filtered s4, seeded with the best SISO law",
+            "laws": {"inputs": MORLET_S4, "n_outputs": 4},
+            "seeding": {"expressions": [{"expression": BEST_SISO}]},
+        },
+    ),
+}
+
+
+def preset_names() -> list[str]:
+    """Canonical preset names, in the order of the paper's figure "Synthesis"."""
+    return [name for name, _ in _PRESETS.values()]
+
+
+def canonical_name(name: str) -> str:
+    """The canonical spelling of a preset name (case-insensitive); ConfigError when unknown."""
+    entry = _PRESETS.get(name.strip().upper())
+    if entry is None:
+        raise ConfigError(f"unknown preset {name!r}; use one of {', '.join(preset_names())}")
+    return entry[0]
+
+
+def preset_data(name: str) -> dict[str, Any]:
+    """The preset's TOML table (only what differs from the defaults, plus its name)."""
+    canonical = canonical_name(name)
+    data: dict[str, Any] = _PRESETS[canonical.upper()][1]()
+    data["preset"] = canonical
+    return data
+
+
+def preset_config(name: str) -> Any:
+    """The preset as a validated CampaignConfig."""
+    from learner.config import validate_config
+
+    return validate_config(preset_data(name), f"preset {name}")
+
+
+def preset_toml(name: str) -> str:
+    """The full default TOML of a preset: every key with its value."""
+    from learner.config import toml_dumps
+
+    config = preset_config(name)
+    header = (
+        f"# lgpc campaign configuration, preset {config.preset}\n"
+        f"# {config.description}\n"
+        "# Every key is listed with its default; unknown keys are errors. See docs/campaign.md.\n\n"
+    )
+    return header + toml_dumps(config.model_dump(mode="json"))

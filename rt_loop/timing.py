@@ -1,0 +1,136 @@
+"""Tick timing: the sleep-then-spin software clock and preallocated microsecond histograms.
+
+Deadline k is ``t0 + k * period`` (absolute, so no drift); the loop sleeps until
+``margin`` before it and spins the rest. A late tick runs at once (catch-up), so the
+sample count always equals the elapsed periods. Histograms are plain Python lists of
+counters (faster than numpy scalar indexing); recording allocates nothing they own.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+from protocol.results import TimingStats
+
+HISTOGRAM_BINS_US: int = 5000
+"""1 us bins from 0 to 5 ms; longer values land in the last bin (the exact maximum is kept)."""
+
+
+class Histogram:
+    """Counts of durations in 1 us bins, with the exact maximum and the count."""
+
+    __slots__ = ("bins", "count", "max_ns")
+
+    def __init__(self, n_bins: int = HISTOGRAM_BINS_US) -> None:
+        self.bins: list[int] = [0] * n_bins
+        self.count = 0
+        self.max_ns = 0
+
+    def record(self, ns: int) -> None:
+        """Add one duration in nanoseconds (negative counts as 0)."""
+        if ns < 0:
+            ns = 0
+        b = ns // 1000
+        bins = self.bins
+        if b >= len(bins):
+            b = len(bins) - 1
+        bins[b] += 1
+        self.count += 1
+        if ns > self.max_ns:
+            self.max_ns = ns
+
+    def reset(self) -> None:
+        """Zero every bin (at a window start, outside the tick path)."""
+        self.bins[:] = [0] * len(self.bins)
+        self.count = 0
+        self.max_ns = 0
+
+    def merge(self, other: Histogram) -> None:
+        """Add ``other``'s counts into this histogram."""
+        self.bins[:] = [a + b for a, b in zip(self.bins, other.bins, strict=True)]
+        self.count += other.count
+        self.max_ns = max(self.max_ns, other.max_ns)
+
+    def quantile_us(self, q: float) -> float:
+        """Upper edge of the bin holding the q-quantile, capped at the maximum (0 if empty)."""
+        if self.count == 0:
+            return 0.0
+        rank = max(1, math.ceil(q * self.count - 1e-9))
+        running = 0
+        for b, n in enumerate(self.bins):
+            running += n
+            if running >= rank:
+                return min(float(b + 1), self.max_us)
+        return self.max_us
+
+    @property
+    def max_us(self) -> float:
+        """The largest recorded duration in microseconds."""
+        return self.max_ns / 1000.0
+
+
+def wait_until(deadline_ns: int, margin_ns: int) -> int:
+    """Sleep until ``margin_ns`` before the deadline, spin to it; return the wake time (ns)."""
+    now = time.perf_counter_ns()
+    remaining = deadline_ns - now
+    if remaining > margin_ns:
+        time.sleep((remaining - margin_ns) * 1e-9)
+    now = time.perf_counter_ns()
+    while now < deadline_ns:
+        now = time.perf_counter_ns()
+    return now
+
+
+@dataclass(frozen=True)
+class FloorStats:
+    """The empty sleep-then-spin loop: what the machine alone allows."""
+
+    ticks: int
+    missed: int
+    lateness: Histogram
+
+
+def run_floor(seconds: float, period_ns: int, margin_ns: int) -> FloorStats:
+    """Run the bare clock for ``seconds``: wake lateness and missed deadlines with no work at all."""
+    lateness = Histogram()
+    n_ticks = int(seconds * 1e9 / period_ns)
+    missed = 0
+    t0 = time.perf_counter_ns() + period_ns
+    for k in range(n_ticks):
+        deadline = t0 + k * period_ns
+        wake = wait_until(deadline, margin_ns)
+        lateness.record(wake - deadline)
+        if time.perf_counter_ns() > deadline + period_ns:
+            missed += 1
+    return FloorStats(ticks=n_ticks, missed=missed, lateness=lateness)
+
+
+def timing_stats(
+    clock: str,
+    ticks: int,
+    lateness: Histogram,
+    compute: Histogram,
+    missed: int,
+    late_samples: int,
+    realtime_granted: bool,
+) -> TimingStats:
+    """The TimingStats of a window from its histograms and counters."""
+    return TimingStats(
+        clock=clock,  # type: ignore[arg-type]
+        ticks=ticks,
+        lateness_p50_us=lateness.quantile_us(0.5),
+        lateness_p99_us=lateness.quantile_us(0.99),
+        lateness_p999_us=lateness.quantile_us(0.999),
+        lateness_max_us=lateness.max_us,
+        compute_p50_us=compute.quantile_us(0.5),
+        compute_p99_us=compute.quantile_us(0.99),
+        compute_max_us=compute.max_us,
+        missed_deadlines=missed,
+        late_samples=late_samples,
+        realtime_granted=realtime_granted,
+    )
+
+
+__all__ = ["HISTOGRAM_BINS_US", "FloorStats", "Histogram", "run_floor", "timing_stats", "wait_until"]
