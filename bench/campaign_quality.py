@@ -20,7 +20,9 @@ import numpy as np
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--campaigns", type=int, default=5)
     parser.add_argument("--fresh", type=int, default=8)
     parser.add_argument("--sweep-seeds", type=int, default=3)
@@ -33,17 +35,22 @@ def main() -> None:
     from learner.evaluators.inprocess import InProcessEvaluator
     from learner.lgp import simplified_expression
     from learner.presets import preset_data
-    from learner.reference import best_periodic_forcing, reevaluate
+    from learner.reference import best_periodic_forcing, law_on_seeds, reference_on_seeds
     from learner.store import CampaignStore
 
     config = validate_config(merge_tables(preset_data(args.preset), {}))
-    timeline = Timeline(config.timeline.settle_s, config.timeline.window_s, config.timeline.rest_s,
-                        config.timeline.baseline_window_s)
+    timeline = Timeline(
+        config.timeline.settle_s,
+        config.timeline.window_s,
+        config.timeline.rest_s,
+        config.timeline.baseline_window_s,
+    )
     fresh = [900_000 + i for i in range(args.fresh)]
     started = time.perf_counter()
     reference = best_periodic_forcing(timeline, seeds=[800_000 + i for i in range(args.sweep_seeds)])
-    j_star = reevaluate(reference.law, timeline, fresh)
+    j_star = reference_on_seeds(reference, timeline, fresh)
     print(f"sweep_best_case: {reference.label}")
+    print(f"sweep_best_j_mean: {reference.mean_j:.4f}")
     print(f"j_star_fresh_mean: {np.mean(j_star):.4f}")
     print(f"j_star_fresh_std: {np.std(j_star, ddof=1):.4f}")
     evaluator = InProcessEvaluator()
@@ -53,7 +60,7 @@ def main() -> None:
             store = CampaignStore(Path(folder) / f"quality-{campaign_seed}.sqlite")
             result = Campaign(config, campaign_seed, store, evaluator, render_expressions=False).run()
             store.close()
-            j_law = reevaluate(result.best_law, timeline, fresh)
+            j_law = law_on_seeds(result.best_law, timeline, fresh)
             margin = float(np.mean(j_law) - np.mean(j_star))
             ok = margin <= 0.01
             passed += ok

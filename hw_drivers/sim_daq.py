@@ -27,8 +27,8 @@ from numpy.typing import NDArray
 from hw_drivers.base import DaqReadError, DaqWriteError
 from protocol.constants import N_SENSORS, N_VALVE_LINES
 from protocol.rig import RigConfig
-from sim_plant import plant_jit
 from sim_plant import layout as PL
+from sim_plant import plant_jit
 from sim_plant.config import PlantConfig
 from sim_plant.model import plant_step
 from sim_plant.plant import PlantArrays, new_arrays
@@ -192,15 +192,28 @@ class SimulatedDaq:
                 f"read buffer is {volts.dtype}[{volts.shape[0]}]; give float64[>= {self.rig.n_analog}]", 0
             )
         a = self._arrays
-        simulated_read(a.pf, a.shapes, a.table, a.xf, a.xi, a.rng, self._latch, self._cp,
-                       self._diag, self._conversion, volts)
+        simulated_read(
+            a.pf,
+            a.shapes,
+            a.table,
+            a.xf,
+            a.xi,
+            a.rng,
+            self._latch,
+            self._cp,
+            self._diag,
+            self._conversion,
+            volts,
+        )
         self._samples += 1
         return 1
 
     def write(self, lines: NDArray[np.uint8]) -> None:
         """Latch the 4 lines; the plant applies them at the next sample."""
         if lines.shape != (N_VALVE_LINES,):
-            raise DaqWriteError(f"lines have shape {lines.shape}; give {N_VALVE_LINES} values (top, bottom, left, right)")
+            raise DaqWriteError(
+                f"lines have shape {lines.shape}; give {N_VALVE_LINES} values (top, bottom, left, right)"
+            )
         if not self.multi_input and not (lines[0] == lines[1] == lines[2] == lines[3]):
             raise DaqWriteError(
                 f"single-input simulated plant got lines {list(map(int, lines))}; build "

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 import shlex
 import sys
 from collections.abc import Sequence
@@ -20,7 +21,9 @@ def build_parser() -> argparse.ArgumentParser:
     """Every subcommand and option of ``lgpc`` (the loop's own options live in ``lgpc loop --help``)."""
     parser = _Parser(prog="lgpc", description="Linear genetic programming control of an Ahmed-body wake.")
     parser.add_argument("--log-level", default="info", choices=["debug", "info", "warning", "error"])
-    parser.add_argument("--log-json", action="store_true", default=None, help="JSON log lines even on a terminal")
+    parser.add_argument(
+        "--log-json", action="store_true", default=None, help="JSON log lines even on a terminal"
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
@@ -28,24 +31,42 @@ def build_parser() -> argparse.ArgumentParser:
     _config_options(campaign)
     where = campaign.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, metavar="N", help="local process pool of N workers")
-    where.add_argument("--dask", metavar="ADDRESS", help="Dask scheduler address, or 'local' for a LocalCluster")
+    where.add_argument(
+        "--dask", metavar="ADDRESS", help="Dask scheduler address, or 'local' for a LocalCluster"
+    )
     campaign.add_argument("--dask-workers", type=int, default=2, metavar="N", help="workers of --dask local")
     _store_options(campaign)
 
     learn = sub.add_parser("learn", help="run or resume a campaign against one or several loops")
-    learn.add_argument("--loop", action="append", required=True, metavar="tcp://HOST:PORT",
-                       help="a loop process to evaluate on (repeat for several rigs)")
+    learn.add_argument(
+        "--loop",
+        action="append",
+        required=True,
+        metavar="tcp://HOST:PORT",
+        help="a loop process to evaluate on (repeat for several rigs)",
+    )
     _config_options(learn)
-    learn.add_argument("--connect-timeout", type=float, default=10.0, metavar="S",
-                       help="seconds to wait for each loop's welcome")
+    learn.add_argument(
+        "--connect-timeout",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="seconds to wait for each loop's welcome",
+    )
     _store_options(learn)
 
-    demo = sub.add_parser("demo", help="a short SIMFF campaign through a simulated loop process, then J vs J*")
+    demo = sub.add_parser(
+        "demo", help="a short SIMFF campaign through a simulated loop process, then J vs J*"
+    )
     demo.add_argument("--population", type=int, default=30)
-    demo.add_argument("--generations", type=int, default=4)
+    demo.add_argument("--generations", type=int, default=5)
     demo.add_argument("--seed", type=int, default=1)
-    demo.add_argument("--store", metavar="FILE", help="keep the campaign store here (default: a temporary file)")
-    demo.add_argument("--sweep-seeds", type=int, default=3, metavar="N", help="seeds per case of the J* sweep")
+    demo.add_argument(
+        "--store", metavar="FILE", help="keep the campaign store here (default: a temporary file)"
+    )
+    demo.add_argument(
+        "--sweep-seeds", type=int, default=3, metavar="N", help="seeds per case of the J* sweep"
+    )
     demo.add_argument("--no-progress", action="store_true")
 
     config = sub.add_parser("config", help="print the default TOML of a preset")
@@ -64,8 +85,9 @@ def build_parser() -> argparse.ArgumentParser:
     status.add_argument("campaign", metavar="CAMPAIGN")
     status.add_argument("--top", type=int, default=5)
 
-    sweep = sub.add_parser("sweep", help="the periodic-forcing reference (SIPF) on the simulated plant",
-                           add_help=False)
+    sweep = sub.add_parser(
+        "sweep", help="the periodic-forcing reference (SIPF) on the simulated plant", add_help=False
+    )
     sweep.add_argument("sweep_args", nargs=argparse.REMAINDER)
 
     sub.add_parser("loop", help="the 2 kHz loop process (see lgpc loop --help)", add_help=False)
@@ -74,12 +96,21 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _config_options(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--preset", metavar="NAME", help="SIPF, SIMFF, SIMO, SISO, generalized, MIMFF, MIMO, MISO")
-    parser.add_argument("--config", metavar="FILE", help="TOML overriding the preset (lgpc config --preset NAME)")
+    parser.add_argument(
+        "--preset", metavar="NAME", help="SIPF, SIMFF, SIMO, SISO, generalized, MIMFF, MIMO, MISO"
+    )
+    parser.add_argument(
+        "--config", metavar="FILE", help="TOML overriding the preset (lgpc config --preset NAME)"
+    )
 
 
 def _store_options(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--store", required=True, metavar="FILE", help="the campaign's SQLite file (resumed if it exists)")
+    parser.add_argument(
+        "--store",
+        required=True,
+        metavar="FILE",
+        help="the campaign's SQLite file (resumed if it exists)",
+    )
     parser.add_argument("--seed", type=int, metavar="N", help="campaign seed (default: the store's, else 0)")
     parser.add_argument("--no-progress", action="store_true", help="no live display, log lines only")
     parser.add_argument("--no-render", action="store_true", help="leave expressions to export/report")
@@ -93,8 +124,14 @@ def run(argv: Sequence[str]) -> int:
 
     configure_logging(args.log_level, True if args.log_json else None)
     handlers = {
-        "campaign": _campaign, "learn": _learn, "demo": _demo, "config": _config, "export": _export,
-        "report": _report, "status": _status, "sweep": _sweep,
+        "campaign": _campaign,
+        "learn": _learn,
+        "demo": _demo,
+        "config": _config,
+        "export": _export,
+        "report": _report,
+        "status": _status,
+        "sweep": _sweep,
     }
     try:
         return int(handlers[args.command](args, list(argv)))
@@ -102,7 +139,10 @@ def run(argv: Sequence[str]) -> int:
         print(f"lgpc {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"lgpc {args.command}: interrupted; run the same command again to resume", file=sys.stderr)
+        print(
+            f"lgpc {args.command}: interrupted; run the same command again to resume",
+            file=sys.stderr,
+        )
         return 130
 
 
@@ -120,7 +160,7 @@ def _resolve(args: argparse.Namespace) -> tuple[Any, int]:
     if store_path.exists():
         from learner.store import CampaignStore
 
-        store = CampaignStore(store_path, create=False)
+        store = CampaignStore(store_path)
         try:
             stored = store.meta()
         finally:
@@ -128,7 +168,9 @@ def _resolve(args: argparse.Namespace) -> tuple[Any, int]:
     if args.preset is None and args.config is None:
         if "config_json" not in stored:
             raise ConfigError("give --preset NAME or --config FILE (or --store of a campaign to resume)")
-        config = validate_config(json.loads(stored["config_json"]), f"the configuration stored in {args.store}")
+        config = validate_config(
+            json.loads(stored["config_json"]), f"the configuration stored in {args.store}"
+        )
     else:
         config = load_config(args.config, args.preset)
     if args.seed is not None:
@@ -154,15 +196,33 @@ def _run_campaign(args: argparse.Namespace, argv: list[str], config: Any, seed: 
     try:
         with CampaignProgress(config, enabled=False if args.no_progress else None) as progress:
             campaign = Campaign(
-                config, seed, store, evaluator, command=shlex.join(["lgpc", *argv]),
-                on_outcome=progress.outcome, on_generation=progress.generation_done,
-                on_generation_start=progress.generation_started, render_expressions=not args.no_render,
+                config,
+                seed,
+                store,
+                evaluator,
+                command=shlex.join(["lgpc", *argv]),
+                on_outcome=progress.outcome,
+                on_generation=progress.generation_done,
+                on_generation_start=progress.generation_started,
+                render_expressions=not args.no_render,
             )
-            log.info("campaign_started", store=str(args.store), preset=config.preset, seed=seed,
-                     evaluator=evaluator.description, recorded=len(campaign.ledger.recorded))
+            log.info(
+                "campaign_started",
+                store=str(args.store),
+                preset=config.preset,
+                seed=seed,
+                evaluator=evaluator.description,
+                recorded=len(campaign.ledger.recorded),
+            )
             result = campaign.run()
-        log.info("campaign_stopped", reason=result.stop_reason, generations=result.generations,
-                 evaluations=result.evaluations, best_j=result.best_cost, best_law=result.best_hash)
+        log.info(
+            "campaign_stopped",
+            reason=result.stop_reason,
+            generations=result.generations,
+            evaluations=result.evaluations,
+            best_j=result.best_cost,
+            best_law=result.best_hash,
+        )
         print(f"campaign {args.store}: {result.stop_reason}; {result.evaluations} evaluations")
         _print_best(best_laws(store, 5))
     finally:
@@ -180,8 +240,10 @@ def _print_best(rows: list[dict[str, Any]], reference: float | None = None) -> N
         spread = "" if row["cost_std"] is None else f" +- {row['cost_std']:.4f}"
         expression = row["simplified_expression"] or row["exact_expression"] or row["law_hash"]
         versus = "" if reference is None else f"  (J - J* = {row['cost'] - reference:+.4f})"
-        print(f"  {row['rank']:3d}. J = {row['cost']:.4f}{spread} over {row['n_evaluations']} evaluations"
-              f"{versus}  {expression}")
+        print(
+            f"  {row['rank']:3d}. J = {row['cost']:.4f}{spread} over {row['n_evaluations']} evaluations"
+            f"{versus}  {expression}"
+        )
 
 
 def _campaign(args: argparse.Namespace, argv: list[str]) -> int:
@@ -213,8 +275,12 @@ def _demo(args: argparse.Namespace, argv: list[str]) -> int:
     from learner.demo import run_demo
 
     return run_demo(
-        population=args.population, generations=args.generations, seed=args.seed, store=args.store,
-        sweep_seeds=args.sweep_seeds, progress=not args.no_progress,
+        population=args.population,
+        generations=args.generations,
+        seed=args.seed,
+        store=args.store,
+        sweep_seeds=args.sweep_seeds,
+        progress=not args.no_progress,
     )
 
 
@@ -248,8 +314,8 @@ def _report(args: argparse.Namespace, argv: list[str]) -> int:
     if not Path(args.campaign).is_file():
         raise StoreError(f"campaign store {args.campaign!r} does not exist")
     try:
-        from learner.report import write_report
-    except ImportError as exc:
+        write_report: Any = importlib.import_module("learner.report").write_report
+    except (ImportError, AttributeError) as exc:
         raise LearnerError(f"reports are not available in this installation ({exc})") from None
     out = args.out or str(Path(args.campaign).with_suffix("")) + "-report"
     written = write_report(args.campaign, out)
@@ -270,11 +336,16 @@ def _status(args: argparse.Namespace, argv: list[str]) -> int:
         )
         stops = store.query("SELECT generation, reason FROM stops ORDER BY generation DESC LIMIT 1")
         runs = store.query("SELECT COUNT(*) AS n, COALESCE(SUM(elapsed_s), 0) AS s FROM runs")[0]
-        print(f"campaign {args.campaign}: preset {meta.get('preset') or '-'}, seed {meta.get('campaign_seed')}, "
-              f"{runs['n']} runs, {runs['s']:.1f} s")
+        print(
+            f"campaign {args.campaign}: preset {meta.get('preset') or '-'}, "
+            f"seed {meta.get('campaign_seed')}, "
+            f"{runs['n']} runs, {runs['s']:.1f} s"
+        )
         for row in generations:
-            print(f"  generation {row['generation']}: best J {row['best_cost']:.4f}, "
-                  f"{row['n_evaluations']} evaluations so far")
+            print(
+                f"  generation {row['generation']}: best J {row['best_cost']:.4f}, "
+                f"{row['n_evaluations']} evaluations so far"
+            )
         if stops:
             print(f"stopped after generation {stops[0]['generation']}: {stops[0]['reason']}")
         from learner.engine import render_pending_expressions
@@ -288,7 +359,9 @@ def _status(args: argparse.Namespace, argv: list[str]) -> int:
 
 def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
     try:
-        from sim_plant.sweep import main as sweep_main
+        from sim_plant.sweep import run_sweep_cli
     except ImportError as exc:
-        raise LearnerError(f"the periodic-forcing sweep is not available in this installation ({exc})") from None
-    return int(sweep_main(list(args.sweep_args)) or 0)
+        raise LearnerError(
+            f"the periodic-forcing sweep is not available in this installation ({exc})"
+        ) from None
+    return int(run_sweep_cli(list(args.sweep_args)) or 0)

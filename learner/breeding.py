@@ -71,5 +71,11 @@ def breed(
                 children.append(Offspring(child_b, "crossover", parents))
         else:
             parent = tournament(rng, ranked, size)
-            children.append(Offspring(mutate(rng, parent.law, shape), "mutation", ((parent.generation, parent.position),)))
+            children.append(
+                Offspring(
+                    mutate(rng, parent.law, shape),
+                    "mutation",
+                    ((parent.generation, parent.position),),
+                )
+            )
     return children

@@ -15,9 +15,9 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from learner.errors import ConfigError
 from protocol.inputs import parse_input
 from protocol.law import OPERATOR_NAMES
-from learner.errors import ConfigError
 
 Probability = Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)]
 FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
@@ -57,7 +57,8 @@ class LawsConfig(_Section):
         for position, name in enumerate(value):
             if name not in OPERATOR_NAMES:
                 raise ValueError(
-                    f"operators[{position}] = {name!r} is not an operator; use some of {', '.join(OPERATOR_NAMES)}"
+                    f"operators[{position}] = {name!r} is not an operator; "
+                    f"use some of {', '.join(OPERATOR_NAMES)}"
                 )
         if not value:
             raise ValueError(f"operators is empty; list at least one of {', '.join(OPERATOR_NAMES)}")
@@ -114,9 +115,13 @@ class TimelineConfig(_Section):
 
     settle_s: float = Field(0.5, ge=0.0, le=600.0, allow_inf_nan=False)
     window_s: float = Field(10.0, gt=0.0, le=3600.0, allow_inf_nan=False)
-    rest_s: float = Field(1.0, ge=0.0, le=600.0, allow_inf_nan=False, description="1 s simulated; 6 s on the rig")
+    rest_s: float = Field(
+        1.0, ge=0.0, le=600.0, allow_inf_nan=False, description="1 s simulated; 6 s on the rig"
+    )
     baseline_window_s: float = Field(10.0, gt=0.0, le=3600.0, allow_inf_nan=False)
-    baseline_every_generation: bool = Field(True, description="measure the unforced flow before each generation")
+    baseline_every_generation: bool = Field(
+        True, description="measure the unforced flow before each generation"
+    )
 
     @model_validator(mode="after")
     def _baseline_long_enough(self) -> TimelineConfig:
@@ -131,17 +136,27 @@ class TimelineConfig(_Section):
 class RefinementsConfig(_Section):
     """The paper's experimental refinements (section 3.4), each switchable."""
 
-    pre_evaluation: bool = Field(True, description="penalise laws whose command is constant on the unforced trace")
+    pre_evaluation: bool = Field(
+        True, description="penalise laws whose command is constant on the unforced trace"
+    )
     pre_evaluation_s: float = Field(1.0, gt=0.0, le=60.0, allow_inf_nan=False)
     penalty_cost: float = Field(10.0, gt=0.0, allow_inf_nan=False)
-    reevaluate_repeats: bool = Field(True, description="a law met again in a later generation is evaluated again")
-    average_all_evaluations: bool = Field(True, description="cost = mean of every evaluation of the law so far")
+    reevaluate_repeats: bool = Field(
+        True, description="a law met again in a later generation is evaluated again"
+    )
+    average_all_evaluations: bool = Field(
+        True, description="cost = mean of every evaluation of the law so far"
+    )
     harmonic_equivalence: Literal["off", "report", "merge"] = Field(
-        "report", description="harmonic-only laws with identical commands: record (report) or share evaluations (merge)"
+        "report",
+        description="harmonic-only laws with identical commands: record (report) or share evaluations "
+        "(merge)",
     )
     reevaluate_top: int = Field(5, ge=0, le=100_000)
     reevaluations: int = Field(5, ge=0, le=1000)
-    max_reruns: int = Field(3, ge=0, le=100, description="re-runs of an invalid result before it is penalised")
+    max_reruns: int = Field(
+        3, ge=0, le=100, description="re-runs of an invalid result before it is penalised"
+    )
 
 
 class ExpressionSeed(_Section):
@@ -171,7 +186,8 @@ class SeedingConfig(_Section):
     expressions: list[ExpressionSeed] = Field(default_factory=list)
     campaigns: list[CampaignSeed] = Field(default_factory=list)
     periodic_grid: Literal["none", "paper", "all"] = Field(
-        "none", description="periodic forcing laws H(h_j - c): the paper's cases or every whole-sample duty"
+        "none",
+        description="periodic forcing laws H(h_j - c): the paper's cases or every whole-sample duty",
     )
 
 
@@ -183,14 +199,25 @@ class StoppingConfig(_Section):
 
     generations: int = Field(5, ge=0, le=100_000, description="generations to run (0: no limit)")
     target_j: FiniteFloat | None = Field(None, description="stop once the best cost is at or below this J")
-    no_improvement_generations: int = Field(0, ge=0, le=100_000, description="stop after k generations without improvement")
-    min_improvement: float = Field(0.0, ge=0.0, allow_inf_nan=False, description="what counts as an improvement of J")
+    no_improvement_generations: int = Field(
+        0, ge=0, le=100_000, description="stop after k generations without improvement"
+    )
+    min_improvement: float = Field(
+        0.0, ge=0.0, allow_inf_nan=False, description="what counts as an improvement of J"
+    )
     max_evaluations: int = Field(0, ge=0, description="evaluation budget (0: none)")
-    max_wall_time_s: float = Field(0.0, ge=0.0, allow_inf_nan=False, description="wall-time budget over all runs (0: none)")
+    max_wall_time_s: float = Field(
+        0.0, ge=0.0, allow_inf_nan=False, description="wall-time budget over all runs (0: none)"
+    )
 
     @model_validator(mode="after")
     def _ends(self) -> StoppingConfig:
-        if not (self.generations or self.no_improvement_generations or self.max_evaluations or self.max_wall_time_s):
+        if not (
+            self.generations
+            or self.no_improvement_generations
+            or self.max_evaluations
+            or self.max_wall_time_s
+        ):
             raise ValueError(
                 "no stopping criterion bounds the campaign; set generations, "
                 "no_improvement_generations, max_evaluations or max_wall_time_s above 0"
@@ -202,8 +229,15 @@ class TracesConfig(_Section):
     """Sensor traces kept in the store: a short one per evaluation, full ones for the best laws."""
 
     short_s: float = Field(1.0, ge=0.0, le=60.0, allow_inf_nan=False, description="0 keeps none")
-    short_for_reevaluations: bool = Field(False, description="also keep short traces of the top-N re-evaluations")
-    full_top: int = Field(1, ge=0, le=1000, description="best laws per generation whose re-evaluation keeps the full window")
+    short_for_reevaluations: bool = Field(
+        False, description="also keep short traces of the top-N re-evaluations"
+    )
+    full_top: int = Field(
+        1,
+        ge=0,
+        le=1000,
+        description="best laws per generation whose re-evaluation keeps the full window",
+    )
     compression_level: int = Field(1, ge=0, le=9)
 
 
@@ -242,7 +276,9 @@ class CampaignConfig(_Section):
     def _seeding_fits(self) -> CampaignConfig:
         if self.seeding.periodic_grid != "none":
             if self.laws.n_outputs != 1:
-                raise ValueError("seeding.periodic_grid needs laws.n_outputs = 1 (periodic forcing drives all edges)")
+                raise ValueError(
+                    "seeding.periodic_grid needs laws.n_outputs = 1 (periodic forcing drives all edges)"
+                )
             missing = [f"h{j}" for j in range(1, 10) if f"h{j}" not in self.laws.inputs]
             if missing:
                 raise ValueError(f"seeding.periodic_grid needs harmonic inputs {missing} in laws.inputs")
@@ -325,9 +361,7 @@ def load_config(path: str | Path | None = None, preset: str | None = None) -> Ca
     data: dict[str, Any] = read_toml(path) if path is not None else {}
     named = data.get("preset")
     if preset is not None and named is not None and str(named).lower() != preset.lower():
-        raise ConfigError(
-            f"--preset {preset} conflicts with preset = {named!r} in {path}; give one of them"
-        )
+        raise ConfigError(f"--preset {preset} conflicts with preset = {named!r} in {path}; give one of them")
     name = preset or named
     if name is None and path is None:
         raise ConfigError("give --preset NAME or --config FILE")
@@ -344,7 +378,9 @@ def toml_dumps(data: dict[str, Any]) -> str:
 
 
 def _emit_table(lines: list[str], path: list[str], table: dict[str, Any]) -> None:
-    scalars = {k: v for k, v in table.items() if v is not None and not _is_table(v) and not _is_table_array(v)}
+    scalars = {
+        k: v for k, v in table.items() if v is not None and not _is_table(v) and not _is_table_array(v)
+    }
     for key, value in scalars.items():
         lines.append(f"{_key(key)} = {_value(value)}")
     for key, value in table.items():

@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import math
 import time
+import uuid
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -18,18 +19,27 @@ import numpy as np
 
 from learner.breeding import Ranked, breed
 from learner.config import CampaignConfig
-from learner.errors import ConfigError, ReplayDivergenceError, StoreError
+from learner.errors import ConfigError, EvaluatorError, ReplayDivergenceError, StoreError
 from learner.evaluators.base import BaselineRef, Evaluator, Timeline
-from learner.ledger import Ledger, Outcome, Request
 from learner.laws import effective_law
+from learner.ledger import Ledger, Outcome, Request
 from learner.lgp import LawShape, campaign_constants, random_law
-from learner.preeval import CommandRunner, actuation_key, harmonic_commands, reads_only_harmonics, verdict_of
+from learner.preeval import (
+    CommandRunner,
+    actuation_key,
+    harmonic_commands,
+    reads_only_harmonics,
+    verdict_of,
+)
 from learner.seeding import build_seeds, seed_sources
 from learner.stopping import StopDecision, should_stop
 from learner.store import CampaignStore, IndividualRow, LawRow, RankingRow
 from protocol.constants import N_SENSORS, SAMPLE_RATE_HZ
 from protocol.law import LawSpec
 from rt_loop.compile import CompiledLaw, compile_law
+
+Offspring = tuple[LawSpec, str, tuple[tuple[int, int], ...], str | None]
+"""A law to place in the next generation: (law, operator, parents, origin)."""
 
 STATUS_EVALUATED = "evaluated"
 STATUS_CONSTANT = "penalized_constant"
@@ -130,8 +140,10 @@ class Campaign:
         self.runner = CommandRunner()
         self.rng = np.random.default_rng(self.seed)
         self.timeline = Timeline(
-            settle_s=config.timeline.settle_s, window_s=config.timeline.window_s,
-            rest_s=config.timeline.rest_s, baseline_window_s=config.timeline.baseline_window_s,
+            settle_s=config.timeline.settle_s,
+            window_s=config.timeline.window_s,
+            rest_s=config.timeline.rest_s,
+            baseline_window_s=config.timeline.baseline_window_s,
         )
         self._memo: dict[str, _Memo] = {}
         self._preeval_memo: dict[tuple[str, int], str] = {}
@@ -151,6 +163,7 @@ class Campaign:
             "config_json": self.config.to_json(),
             "config_fingerprint": self.config.fingerprint(),
             "preset": self.config.preset or "",
+            "campaign_id": uuid.uuid4().hex,
         }
 
     def _open(self) -> None:
@@ -160,7 +173,8 @@ class Campaign:
         meta = self.store.meta()
         if meta.get("campaign_seed") != str(self.seed):
             raise StoreError(
-                f"store {str(self.store.path)!r} holds campaign seed {meta.get('campaign_seed')}; this command "
+                f"store {str(self.store.path)!r} holds campaign seed {meta.get('campaign_seed')}; "
+                "this command "
                 f"gives seed {self.seed}. Resume with --seed {meta.get('campaign_seed')} or use a new --store"
             )
         if meta.get("config_fingerprint") != self.config.fingerprint():
@@ -176,10 +190,15 @@ class Campaign:
 
     def _shape(self, literals: list[float]) -> LawShape:
         laws = self.config.laws
-        constants = campaign_constants(self.rng, laws.n_constants, laws.constant_low, laws.constant_high, literals)
+        constants = campaign_constants(
+            self.rng, laws.n_constants, laws.constant_low, laws.constant_high, literals
+        )
         return LawShape(
-            inputs=tuple(laws.inputs), constants=tuple(constants), n_outputs=laws.n_outputs,
-            operators=tuple(laws.operators), min_instructions=laws.min_instructions,
+            inputs=tuple(laws.inputs),
+            constants=tuple(constants),
+            n_outputs=laws.n_outputs,
+            operators=tuple(laws.operators),
+            min_instructions=laws.min_instructions,
             max_instructions=laws.max_instructions,
         )
 
@@ -189,6 +208,11 @@ class Campaign:
         """Run generations until a stopping criterion holds; return the final best law."""
         self._open()
         self.store.begin_run(self.command, self.evaluator.description)
+        self.evaluator.bind(
+            self.store.meta()["campaign_id"],
+            self.config.laws.inputs,
+            self.config.laws.max_instructions,
+        )
         sources = seed_sources(self.config)
         literals = [value for source in sources for value in source.literals]
         self.shape = self._shape(literals)
@@ -200,9 +224,10 @@ class Campaign:
                 f"{len(seeds)} seed laws do not fit a population of {population_size}; "
                 "raise evolution.population or seed fewer laws"
             )
-        offspring = [(seed.law, seed.operator, (), seed.origin) for seed in seeds]
+        offspring: list[Offspring] = [(seed.law, seed.operator, (), seed.origin) for seed in seeds]
         offspring += [
-            (random_law(self.rng, self.shape), "random", (), None) for _ in range(population_size - len(seeds))
+            (random_law(self.rng, self.shape), "random", (), None)
+            for _ in range(population_size - len(seeds))
         ]
         self._measure_baseline(generation=0)
         generation = 1
@@ -222,9 +247,16 @@ class Campaign:
                 self.store.record_ranking(generation, rows, n_evaluations)
                 best = ranking[0]
                 report = GenerationReport(
-                    generation, rows[0].cost, best.law_hash, best.position, n_evaluations,
-                    sum(1 for r in rows if r.status != STATUS_EVALUATED), len(standings),
-                    0.0, 0.0, self.ledger.stats.replayed - replayed,
+                    generation,
+                    rows[0].cost,
+                    best.law_hash,
+                    best.position,
+                    n_evaluations,
+                    sum(1 for r in rows if r.status != STATUS_EVALUATED),
+                    len(standings),
+                    0.0,
+                    0.0,
+                    self.ledger.stats.replayed - replayed,
                 )
                 self.reports.append(report)
                 rendering = 0.0
@@ -233,8 +265,12 @@ class Campaign:
                     self._render([ind.law_hash for ind in ranking[:5]])
                     rendering = time.perf_counter() - before
                 stop = should_stop(
-                    self.config.stopping, generation, [r.best_cost for r in self.reports], n_evaluations,
-                    self._evaluations_per_generation(), self.store.elapsed_s(),
+                    self.config.stopping,
+                    generation,
+                    [r.best_cost for r in self.reports],
+                    n_evaluations,
+                    self._evaluations_per_generation(),
+                    self.store.elapsed_s(),
                     next_generation_recorded=self.store.generation_row(generation + 1) is not None,
                 )
                 if stop.stop:
@@ -251,12 +287,18 @@ class Campaign:
         if self.render_expressions:
             self._render(None)
         return CampaignResult(
-            generations=generation, stop_reason=stop.reason, best_cost=self.reports[-1].best_cost,
-            best_hash=self.reports[-1].best_hash, best_law=ranking[0].law, evaluations=self.ledger.next_index,
+            generations=generation,
+            stop_reason=stop.reason,
+            best_cost=self.reports[-1].best_cost,
+            best_hash=self.reports[-1].best_hash,
+            best_law=ranking[0].law,
+            evaluations=self.ledger.next_index,
             reports=self.reports,
         )
 
-    def _finish_report(self, report: GenerationReport, started: float, waited: float, rendering: float) -> None:
+    def _finish_report(
+        self, report: GenerationReport, started: float, waited: float, rendering: float
+    ) -> None:
         """Wall time of the generation; overhead = that minus waiting on the evaluator and rendering."""
         report.wall_s = time.perf_counter() - started
         report.overhead_s = report.wall_s - (self.ledger.stats.wait_s - waited) - rendering
@@ -271,23 +313,31 @@ class Campaign:
     # ----- baselines and pre-evaluation ---------------------------------------------------
 
     def _measure_baseline(self, generation: int) -> None:
+        """The unforced reference (and, for pre-evaluation, its short trace); invalid ones re-run."""
         refinements = self.config.refinements
-        samples = int(round(max(self.config.traces.short_s, refinements.pre_evaluation_s if refinements.pre_evaluation else 0.0)
-                            * SAMPLE_RATE_HZ))
-        request = self.ledger.request(
-            "baseline", "baseline", generation, self.timeline, short_trace_samples=samples,
-            plant_overrides=self.config.plant.overrides,
-        )
-        outcome = self.ledger.run([request], want_trace=True)[request.task.index]
-        if not outcome.valid:
-            for _ in range(refinements.max_reruns):
-                request = self.ledger.request(
-                    "baseline", "baseline_rerun", generation, self.timeline, short_trace_samples=samples,
-                    plant_overrides=self.config.plant.overrides,
-                )
-                outcome = self.ledger.run([request], want_trace=True)[request.task.index]
-                if outcome.valid:
-                    break
+        pre_s = refinements.pre_evaluation_s if refinements.pre_evaluation else 0.0
+        trace_s = max(self.config.traces.short_s, pre_s)
+        samples = round(trace_s * SAMPLE_RATE_HZ)
+        reasons: list[str] = []
+        for attempt in range(refinements.max_reruns + 1):
+            request = self.ledger.request(
+                "baseline",
+                "baseline" if attempt == 0 else "baseline_rerun",
+                generation,
+                self.timeline,
+                short_trace_samples=samples,
+                plant_overrides=self.config.plant.overrides,
+                trace_compression=self.config.traces.compression_level,
+            )
+            outcome = self.ledger.run([request], want_trace=True)[request.task.index]
+            if outcome.valid:
+                break
+            reasons.append(f"evaluation {outcome.index}")
+        else:
+            raise EvaluatorError(
+                f"the baseline before generation {max(generation, 1)} was invalid {len(reasons)} times "
+                f"({', '.join(reasons)}); check the rig (the store keeps each result's reasons) and resume"
+            )
         self._baseline = BaselineRef(mean_cp=outcome.mean_cp, baseline_id=f"eval-{outcome.index}")
         self._baseline_idx = outcome.index
         if refinements.pre_evaluation:
@@ -297,10 +347,11 @@ class Campaign:
         trace = outcome.trace
         if trace is None:
             raise StoreError(
-                f"baseline evaluation {outcome.index} came without its unforced trace; pre-evaluation needs it "
+                f"baseline evaluation {outcome.index} came without its unforced trace; "
+                "pre-evaluation needs it "
                 "(turn refinements.pre_evaluation off, or use an evaluator that records baseline traces)"
             )
-        n = min(trace.n_samples, int(round(self.config.refinements.pre_evaluation_s * SAMPLE_RATE_HZ)))
+        n = min(trace.n_samples, round(self.config.refinements.pre_evaluation_s * SAMPLE_RATE_HZ))
         cp = np.ascontiguousarray(trace.cp_array()[:n, :N_SENSORS], dtype=np.float64)
         self._trace = cp
         self._trace_idx = outcome.index
@@ -331,14 +382,18 @@ class Campaign:
         verdict = self._preeval_memo.get(key)
         if verdict is None:
             assert self._trace is not None
-            verdict = verdict_of(self.runner.commands(memo.compiled, self._trace), memo.compiled.n_outputs).verdict
+            verdict = verdict_of(
+                self.runner.commands(memo.compiled, self._trace), memo.compiled.n_outputs
+            ).verdict
             self._preeval_memo[key] = verdict
         return verdict
 
     # ----- one generation ----------------------------------------------------------------
 
     def _start_generation(
-        self, generation: int, offspring: list[tuple[LawSpec, str, tuple[tuple[int, int], ...], str | None]]
+        self,
+        generation: int,
+        offspring: list[Offspring],
     ) -> list[Individual]:
         state = json.dumps(self.rng.bit_generator.state, sort_keys=True)
         individuals: list[Individual] = []
@@ -347,10 +402,21 @@ class Campaign:
             merge_key = law_hash
             if memo.actuation is not None and self.config.refinements.harmonic_equivalence == "merge":
                 merge_key = memo.actuation
-            individuals.append(Individual(
-                position, law, operator, parents, origin, memo.compiled, law_hash, merge_key,
-                memo.harmonic_only, memo.actuation, self._preevaluate(law_hash, memo),
-            ))
+            individuals.append(
+                Individual(
+                    position,
+                    law,
+                    operator,
+                    parents,
+                    origin,
+                    memo.compiled,
+                    law_hash,
+                    merge_key,
+                    memo.harmonic_only,
+                    memo.actuation,
+                    self._preevaluate(law_hash, memo),
+                )
+            )
         if self.on_generation_start is not None:
             self.on_generation_start(generation, len(individuals))
         stored = self.store.generation_row(generation)
@@ -359,33 +425,60 @@ class Campaign:
             if stored["rng_state"] != state or hashes != [ind.law_hash for ind in individuals]:
                 raise ReplayDivergenceError(
                     f"generation {generation} in {str(self.store.path)!r} differs from what this run bred "
-                    "(another lgpc version or configuration wrote it); resume with the same ones or use a new --store"
+                    "(another lgpc version or configuration wrote it); resume with the same ones "
+                    "or use a new --store"
                 )
             return individuals
         laws: dict[str, LawRow] = {}
         for ind in individuals:
             if ind.law_hash not in laws:
                 laws[ind.law_hash] = LawRow(
-                    ind.law_hash, effective_law(ind.law).model_dump_json(), ind.compiled.n_effective,
-                    list(ind.compiled.inputs_read), ind.harmonic_only, ind.actuation, generation,
+                    ind.law_hash,
+                    effective_law(ind.law).model_dump_json(),
+                    ind.compiled.n_effective,
+                    list(ind.compiled.inputs_read),
+                    ind.harmonic_only,
+                    ind.actuation,
+                    generation,
                 )
         rows = [
-            IndividualRow(generation, ind.position, ind.law_hash, ind.merge_key, ind.law.model_dump_json(),
-                          len(ind.law.instructions), ind.operator, [list(p) for p in ind.parents],  # type: ignore[misc]
-                          ind.origin, ind.preeval)
+            IndividualRow(
+                generation,
+                ind.position,
+                ind.law_hash,
+                ind.merge_key,
+                ind.law.model_dump_json(),
+                len(ind.law.instructions),
+                ind.operator,
+                [list(p) for p in ind.parents],  # type: ignore[misc]
+                ind.origin,
+                ind.preeval,
+            )
             for ind in individuals
         ]
         self.store.start_generation(generation, state, laws.values(), rows)
         return individuals
 
-    def _law_request(self, generation: int, ind: Individual, purpose: str, *, full_trace: bool = False) -> Request:
+    def _law_request(
+        self, generation: int, ind: Individual, purpose: str, *, full_trace: bool = False
+    ) -> Request:
         traces = self.config.traces
         keep_short = purpose != "reevaluation" or traces.short_for_reevaluations
         return self.ledger.request(
-            "law", purpose, generation, self.timeline, law=effective_law(ind.law), law_hash=ind.law_hash,
-            merge_key=ind.merge_key, baseline=self._baseline, baseline_idx=self._baseline_idx,
-            short_trace_samples=int(round(traces.short_s * SAMPLE_RATE_HZ)) if keep_short else 0,
-            full_trace=full_trace, plant_overrides=self.config.plant.overrides, n_outputs=self.config.laws.n_outputs,
+            "law",
+            purpose,
+            generation,
+            self.timeline,
+            law=effective_law(ind.law),
+            law_hash=ind.law_hash,
+            merge_key=ind.merge_key,
+            baseline=self._baseline,
+            baseline_idx=self._baseline_idx,
+            short_trace_samples=round(traces.short_s * SAMPLE_RATE_HZ) if keep_short else 0,
+            full_trace=full_trace,
+            trace_compression=traces.compression_level,
+            plant_overrides=self.config.plant.overrides,
+            n_outputs=self.config.laws.n_outputs,
         )
 
     def _run_with_reruns(self, generation: int, requests: list[tuple[Request, Individual]]) -> None:
@@ -418,7 +511,9 @@ class Campaign:
         std = float(js.std(ddof=1)) if js.size > 1 else None
         return Standing(float(js.mean()), int(js.size), std, STATUS_EVALUATED)
 
-    def _rank(self, generation: int, individuals: list[Individual]) -> tuple[list[Individual], dict[str, Standing]]:
+    def _rank(
+        self, generation: int, individuals: list[Individual]
+    ) -> tuple[list[Individual], dict[str, Standing]]:
         standings = {ind.merge_key: self._standing(generation, ind) for ind in individuals}
         ranking = sorted(individuals, key=lambda ind: (standings[ind.merge_key].cost, ind.position))
         return ranking, standings
@@ -442,7 +537,9 @@ class Campaign:
         for ind in ranking:
             if len(top) == refinements.reevaluate_top:
                 break
-            if standings[ind.merge_key].status == STATUS_EVALUATED and all(t.merge_key != ind.merge_key for t in top):
+            if standings[ind.merge_key].status == STATUS_EVALUATED and all(
+                t.merge_key != ind.merge_key for t in top
+            ):
                 top.append(ind)
         repeats: list[tuple[Request, Individual]] = []
         for place, ind in enumerate(top):
@@ -454,9 +551,16 @@ class Campaign:
 
     def _ranking_rows(self, ranking: list[Individual], standings: dict[str, Standing]) -> list[RankingRow]:
         return [
-            RankingRow(rank + 1, ind.position, ind.law_hash, ind.merge_key, standings[ind.merge_key].cost,
-                       standings[ind.merge_key].n_evaluations, standings[ind.merge_key].std,
-                       standings[ind.merge_key].status)
+            RankingRow(
+                rank + 1,
+                ind.position,
+                ind.law_hash,
+                ind.merge_key,
+                standings[ind.merge_key].cost,
+                standings[ind.merge_key].n_evaluations,
+                standings[ind.merge_key].std,
+                standings[ind.merge_key].status,
+            )
             for rank, ind in enumerate(ranking)
         ]
 
@@ -495,4 +599,3 @@ def _differences(stored: dict[str, object], current: dict[str, object], prefix: 
         elif a != b:
             found.append(f"{prefix}{key}: {a!r} -> {b!r}")
     return found
-

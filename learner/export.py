@@ -11,12 +11,38 @@ from learner.errors import StoreError
 from learner.store import CampaignStore
 
 EVALUATION_COLUMNS = [
-    "idx", "kind", "purpose", "generation", "law_hash", "merge_key", "seed", "j", "mean_cp", "valid",
-    "baseline_idx", "baseline_mean_cp", "duty_cycle", "switches", "source", "run", "committed_utc",
+    "idx",
+    "kind",
+    "purpose",
+    "generation",
+    "law_hash",
+    "merge_key",
+    "seed",
+    "j",
+    "mean_cp",
+    "valid",
+    "baseline_idx",
+    "baseline_mean_cp",
+    "duty_cycle",
+    "switches",
+    "source",
+    "run",
+    "committed_utc",
 ]
 RESULT_FIELDS = [
-    "window_s", "window_samples", "settle_s", "rest_s", "nan_holds", "guard_deferrals", "q_pa",
-    "calibration_hash", "started_utc", "first_sample_index", "software_version", "daq", "trace_ref",
+    "window_s",
+    "window_samples",
+    "settle_s",
+    "rest_s",
+    "nan_holds",
+    "guard_deferrals",
+    "q_pa",
+    "calibration_hash",
+    "started_utc",
+    "first_sample_index",
+    "software_version",
+    "daq",
+    "trace_ref",
 ]
 
 
@@ -35,13 +61,16 @@ def export_campaign(store_path: str | Path, out_dir: str | Path) -> dict[str, Pa
         paths = {
             "evaluations": _write_evaluations(store, out / "evaluations.csv"),
             "individuals": _write_rows(
-                store, out / "individuals.csv",
+                store,
+                out / "individuals.csv",
                 "SELECT generation, position, law_hash, merge_key, operator, parents, origin, preeval,"
                 " n_instructions FROM individuals ORDER BY generation, position",
             ),
             "rankings": _write_rows(
-                store, out / "rankings.csv",
-                "SELECT generation, rank, position, law_hash, merge_key, cost, n_evaluations, cost_std, status"
+                store,
+                out / "rankings.csv",
+                "SELECT generation, rank, position, law_hash, merge_key, cost, n_evaluations, cost_std,"
+                " status"
                 " FROM rankings ORDER BY generation, rank",
             ),
             "laws": _write_laws(store, out / "laws.json"),
@@ -56,17 +85,24 @@ def _write_evaluations(store: CampaignStore, path: Path) -> Path:
     with path.open("w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(
-            EVALUATION_COLUMNS + RESULT_FIELDS
-            + [f"duty_cycle_line{e}" for e in range(4)] + [f"switch_count_line{e}" for e in range(4)]
+            EVALUATION_COLUMNS
+            + RESULT_FIELDS
+            + [f"duty_cycle_line{e}" for e in range(4)]
+            + [f"switch_count_line{e}" for e in range(4)]
             + ["invalid_reasons", "lateness_p999_us", "missed_deadlines"]
         )
         for row in rows:
             result = json.loads(row["result_json"])
             writer.writerow(
-                [row[c] for c in EVALUATION_COLUMNS] + [result.get(f) for f in RESULT_FIELDS]
-                + list(result["duty_cycle"]) + list(result["switch_count"])
-                + ["; ".join(result.get("invalid_reasons", [])), result["timing"].get("lateness_p999_us"),
-                   result["timing"].get("missed_deadlines")]
+                [row[c] for c in EVALUATION_COLUMNS]
+                + [result.get(f) for f in RESULT_FIELDS]
+                + list(result["duty_cycle"])
+                + list(result["switch_count"])
+                + [
+                    "; ".join(result.get("invalid_reasons", [])),
+                    result["timing"].get("lateness_p999_us"),
+                    result["timing"].get("missed_deadlines"),
+                ]
             )
     return path
 
@@ -87,34 +123,45 @@ def _write_laws(store: CampaignStore, path: Path) -> Path:
     stats = {
         row["law_hash"]: row
         for row in store.query(
-            "SELECT law_hash, COUNT(*) AS n, AVG(j) AS mean_j, MIN(j) AS min_j, MAX(j) AS max_j FROM evaluations"
+            "SELECT law_hash, COUNT(*) AS n, AVG(j) AS mean_j, MIN(j) AS min_j, MAX(j) AS max_j"
+            " FROM evaluations"
             " WHERE kind = 'law' AND valid = 1 GROUP BY law_hash"
         )
     }
     ranks: dict[str, list[dict[str, Any]]] = {}
-    for row in store.query("SELECT generation, rank, law_hash, cost, status FROM rankings ORDER BY generation, rank"):
+    for row in store.query(
+        "SELECT generation, rank, law_hash, cost, status FROM rankings ORDER BY generation, rank"
+    ):
         places = ranks.setdefault(row["law_hash"], [])
         if not places or places[-1]["generation"] != row["generation"]:
-            places.append({"generation": row["generation"], "rank": row["rank"], "cost": row["cost"],
-                           "status": row["status"]})
+            places.append(
+                {
+                    "generation": row["generation"],
+                    "rank": row["rank"],
+                    "cost": row["cost"],
+                    "status": row["status"],
+                }
+            )
     document = []
     for law in laws:
         stat = stats.get(law["law_hash"])
-        document.append({
-            "law_hash": law["law_hash"],
-            "law": json.loads(law["effective_json"]),
-            "exact_expression": law["exact_expression"],
-            "simplified_expression": law["simplified_expression"],
-            "inputs_read": json.loads(law["inputs_read"]),
-            "reads_only_harmonics": bool(law["reads_only_harmonics"]),
-            "actuation_key": law["actuation_key"],
-            "first_generation": law["first_generation"],
-            "evaluations": 0 if stat is None else stat["n"],
-            "mean_j": None if stat is None else stat["mean_j"],
-            "min_j": None if stat is None else stat["min_j"],
-            "max_j": None if stat is None else stat["max_j"],
-            "rankings": ranks.get(law["law_hash"], []),
-        })
+        document.append(
+            {
+                "law_hash": law["law_hash"],
+                "law": json.loads(law["effective_json"]),
+                "exact_expression": law["exact_expression"],
+                "simplified_expression": law["simplified_expression"],
+                "inputs_read": json.loads(law["inputs_read"]),
+                "reads_only_harmonics": bool(law["reads_only_harmonics"]),
+                "actuation_key": law["actuation_key"],
+                "first_generation": law["first_generation"],
+                "evaluations": 0 if stat is None else stat["n"],
+                "mean_j": None if stat is None else stat["mean_j"],
+                "min_j": None if stat is None else stat["min_j"],
+                "max_j": None if stat is None else stat["max_j"],
+                "rankings": ranks.get(law["law_hash"], []),
+            }
+        )
     path.write_text(json.dumps({"meta": store.meta(), "laws": document}, indent=1))
     return path
 

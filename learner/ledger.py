@@ -11,10 +11,18 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 from learner.errors import EvaluatorError, ReplayDivergenceError
-from learner.evaluators.base import BaselineRef, Completed, EvaluationTask, Evaluator, Timeline, task_seed
+from learner.evaluators.base import (
+    BaselineRef,
+    Completed,
+    EvaluationTask,
+    Evaluator,
+    TaskKind,
+    Timeline,
+    task_seed,
+)
 from learner.store import CampaignStore, RecordedEvaluation
 from learner.traces import TraceBlob
 from protocol.law import LawSpec
@@ -35,9 +43,14 @@ class Request:
     def context(self) -> dict[str, Any]:
         """Columns of the evaluations row that the result itself does not carry."""
         return {
-            "kind": self.task.kind, "purpose": self.purpose, "generation": self.generation,
-            "law_hash": self.law_hash, "merge_key": self.merge_key, "seed": self.task.seed,
-            "baseline_idx": self.baseline_idx, "n_outputs": self.n_outputs,
+            "kind": self.task.kind,
+            "purpose": self.purpose,
+            "generation": self.generation,
+            "law_hash": self.law_hash,
+            "merge_key": self.merge_key,
+            "seed": self.task.seed,
+            "baseline_idx": self.baseline_idx,
+            "n_outputs": self.n_outputs,
         }
 
 
@@ -84,6 +97,8 @@ class Ledger:
         self.stats = LedgerStats()
         self._on_outcome = on_outcome
         self._collect_timeout_s = collect_timeout_s
+        self._early: dict[int, Completed] = {}
+        """Results that arrived before the campaign asked for them (a loop's spool after a restart)."""
 
     def request(
         self,
@@ -107,9 +122,16 @@ class Ledger:
         index = self.next_index
         self.next_index += 1
         task = EvaluationTask(
-            index=index, kind=kind, seed=task_seed(self.campaign_seed, index), timeline=timeline,  # type: ignore[arg-type]
-            law=law, baseline=baseline, short_trace_samples=short_trace_samples, full_trace=full_trace,
-            trace_compression=trace_compression, plant_overrides=dict(plant_overrides or {}),
+            index=index,
+            kind=cast(TaskKind, kind),
+            seed=task_seed(self.campaign_seed, index),
+            timeline=timeline,
+            law=law,
+            baseline=baseline,
+            short_trace_samples=short_trace_samples,
+            full_trace=full_trace,
+            trace_compression=trace_compression,
+            plant_overrides=dict(plant_overrides or {}),
         )
         return Request(task, purpose, generation, law_hash, merge_key, baseline_idx, n_outputs)
 
@@ -117,52 +139,96 @@ class Ledger:
         """Outcomes of every request: recorded ones replayed, the rest evaluated and committed."""
         outcomes: dict[int, Outcome] = {}
         waiting: dict[int, Request] = {}
+        claimed: list[Completed] = []
         for request in requests:
-            recorded = self.recorded.get(request.task.index)
-            if recorded is None:
-                waiting[request.task.index] = request
+            index = request.task.index
+            recorded = self.recorded.get(index)
+            if recorded is not None:
+                self._check_same(request, recorded)
+                trace = self.store.trace(recorded.idx) if want_trace else None
+                outcome = Outcome(recorded.idx, recorded.j, recorded.mean_cp, recorded.valid, True, trace)
+                outcomes[recorded.idx] = outcome
+                self.stats.replayed += 1
+                self._notify(outcome)
                 continue
-            self._check_same(request, recorded)
-            trace = self.store.trace(recorded.idx) if want_trace else None
-            outcome = Outcome(recorded.idx, recorded.j, recorded.mean_cp, recorded.valid, True, trace)
-            outcomes[recorded.idx] = outcome
-            self.stats.replayed += 1
-            self._notify(outcome)
-        if waiting:
-            self.evaluator.submit([request.task for request in waiting.values()])
-            self.stats.submitted += len(waiting)
+            waiting[index] = request
+            early = self._early.pop(index, None)
+            if early is not None:
+                if request.task.kind == "law" and early.result.law_hash != request.law_hash:
+                    self.evaluator.acknowledge([index])
+                else:
+                    claimed.append(early)
+        submit = [
+            request.task for index, request in waiting.items() if all(c.index != index for c in claimed)
+        ]
+        if submit:
+            self.evaluator.submit(submit)
+            self.stats.submitted += len(submit)
+        if claimed:
+            self._accept(claimed, waiting, outcomes)
         while waiting:
             started = time.perf_counter()
             batch = self.evaluator.collect(self._collect_timeout_s)
             self.stats.wait_s += time.perf_counter() - started
             fresh = [completed for completed in batch if completed.index in waiting]
-            stale = [completed.index for completed in batch if completed.index not in waiting]
-            started = time.perf_counter()
-            self.store.commit_evaluations([(c, waiting[c.index].context()) for c in fresh])
-            self.stats.commit_s += time.perf_counter() - started
-            self.evaluator.acknowledge([c.index for c in fresh] + stale)
-            for completed in fresh:
-                request = waiting.pop(completed.index)
-                self._check_result(request, completed)
-                result = completed.result
-                outcome = Outcome(completed.index, result.j, result.mean_cp, result.valid, False,
-                                  completed.short_trace)
-                outcomes[completed.index] = outcome
-                self.recorded[completed.index] = RecordedEvaluation(
-                    completed.index, request.task.kind, request.purpose, request.generation, request.law_hash,
-                    request.task.seed, result.j, result.mean_cp, result.valid, "",
-                )
-                self.stats.evaluated += 1
-                self.stats.per_purpose[request.purpose] = self.stats.per_purpose.get(request.purpose, 0) + 1
-                self._notify(outcome)
+            stale = [c.index for c in batch if c.index not in waiting and c.index in self.recorded]
+            for completed in batch:
+                if completed.index not in waiting and completed.index not in self.recorded:
+                    self._early[completed.index] = completed
+            if stale:
+                self.evaluator.acknowledge(stale)
+            self._accept(fresh, waiting, outcomes)
         return outcomes
+
+    def _accept(
+        self, fresh: list[Completed], waiting: dict[int, Request], outcomes: dict[int, Outcome]
+    ) -> None:
+        """Commit new results, then acknowledge them, then hand them to the campaign."""
+        if not fresh:
+            return
+        started = time.perf_counter()
+        self.store.commit_evaluations([(c, waiting[c.index].context()) for c in fresh])
+        self.stats.commit_s += time.perf_counter() - started
+        self.evaluator.acknowledge([c.index for c in fresh])
+        for completed in fresh:
+            request = waiting.pop(completed.index)
+            self._check_result(request, completed)
+            result = completed.result
+            outcome = Outcome(
+                completed.index,
+                result.j,
+                result.mean_cp,
+                result.valid,
+                False,
+                completed.short_trace,
+            )
+            outcomes[completed.index] = outcome
+            self.recorded[completed.index] = RecordedEvaluation(
+                completed.index,
+                request.task.kind,
+                request.purpose,
+                request.generation,
+                request.law_hash,
+                request.task.seed,
+                result.j,
+                result.mean_cp,
+                result.valid,
+                "",
+            )
+            self.stats.evaluated += 1
+            self.stats.per_purpose[request.purpose] = self.stats.per_purpose.get(request.purpose, 0) + 1
+            self._notify(outcome)
 
     def _notify(self, outcome: Outcome) -> None:
         if self._on_outcome is not None:
             self._on_outcome(outcome)
 
     def _check_same(self, request: Request, recorded: RecordedEvaluation) -> None:
-        if (recorded.kind, recorded.law_hash, recorded.seed) != (request.task.kind, request.law_hash, request.task.seed):
+        if (recorded.kind, recorded.law_hash, recorded.seed) != (
+            request.task.kind,
+            request.law_hash,
+            request.task.seed,
+        ):
             raise ReplayDivergenceError(
                 f"evaluation {recorded.idx} in {str(self.store.path)!r} was a {recorded.kind} of law "
                 f"{recorded.law_hash} (seed {recorded.seed}); this run asks for a {request.task.kind} of "

@@ -54,7 +54,9 @@ _PRESETS: dict[str, tuple[str, Any]] = {
     "SISO": (
         "SISO",
         lambda: {
-            "description": "SISO: one command from s4 through the Morlet filters, sbar4 and s'4 (paper 6.2, appendix B)",
+            "description": (
+                "SISO: one command from s4 through the Morlet filters, sbar4 and s'4 (paper 6.2, appendix B)"
+            ),
             "laws": {"inputs": MORLET_S4},
         },
     ),
@@ -62,7 +64,11 @@ _PRESETS: dict[str, tuple[str, Any]] = {
         "generalized",
         lambda: {
             "description": "generalized non-autonomous SIMO: s'1..s'12 and h1..h9 (paper section 6.3)",
-            "laws": {"inputs": FLUCTUATIONS + HARMONICS, "min_instructions": 20, "max_instructions": 50},
+            "laws": {
+                "inputs": FLUCTUATIONS + HARMONICS,
+                "min_instructions": 20,
+                "max_instructions": 50,
+            },
         },
     ),
     "MIMFF": (
@@ -77,14 +83,21 @@ _PRESETS: dict[str, tuple[str, Any]] = {
         "MIMO",
         lambda: {
             "description": "MIMO: four independent edges from s'1..s'12, seeded with the best SIMO law",
-            "laws": {"inputs": FLUCTUATIONS, "n_outputs": 4, "min_instructions": 20, "max_instructions": 50},
+            "laws": {
+                "inputs": FLUCTUATIONS,
+                "n_outputs": 4,
+                "min_instructions": 20,
+                "max_instructions": 50,
+            },
             "seeding": {"expressions": [{"expression": BEST_SIMO}]},
         },
     ),
     "MISO": (
         "MISO",
         lambda: {
-            "description": "MISO: four independent edges from the Morlet-filtered s4, seeded with the best SISO law",
+            "description": (
+                "MISO: four independent edges from the Morlet-filtered s4, seeded with the best SISO law"
+            ),
             "laws": {"inputs": MORLET_S4, "n_outputs": 4},
             "seeding": {"expressions": [{"expression": BEST_SISO}]},
         },

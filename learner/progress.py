@@ -42,7 +42,13 @@ class CampaignProgress:
 
     def __enter__(self) -> CampaignProgress:
         if self.enabled:
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+            from rich.progress import (
+                BarColumn,
+                MofNCompleteColumn,
+                Progress,
+                TextColumn,
+                TimeRemainingColumn,
+            )
 
             self._progress = Progress(
                 TextColumn("[bold]generation {task.fields[generation]}"),
@@ -58,7 +64,10 @@ class CampaignProgress:
         return self
 
     def __exit__(
-        self, kind: type[BaseException] | None, value: BaseException | None, traceback: TracebackType | None
+        self,
+        kind: type[BaseException] | None,
+        value: BaseException | None,
+        traceback: TracebackType | None,
     ) -> None:
         if self._progress is not None:
             self._progress.__exit__(kind, value, traceback)
@@ -83,9 +92,15 @@ class CampaignProgress:
             if self._progress is not None:
                 self._progress.update(self._task, total=report.evaluations + int(remaining * mean))
         self.log.info(
-            "generation_ranked", generation=report.generation, best_j=round(report.best_cost, 5),
-            best_law=report.best_hash, evaluations=report.evaluations, penalized=report.penalized,
-            distinct=report.distinct, replayed=report.replayed, wall_s=round(report.wall_s, 3),
+            "generation_ranked",
+            generation=report.generation,
+            best_j=round(report.best_cost, 5),
+            best_law=report.best_hash,
+            evaluations=report.evaluations,
+            penalized=report.penalized,
+            distinct=report.distinct,
+            replayed=report.replayed,
+            wall_s=round(report.wall_s, 3),
             overhead_ms=round(report.overhead_s * 1e3, 1),
         )
         self._update()

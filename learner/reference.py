@@ -1,8 +1,7 @@
-"""The periodic-forcing reference J* on the simulated plant, and re-evaluation on fresh seeds.
+"""The periodic-forcing reference J* (sim_plant.sweep) and re-evaluation of laws on fresh seeds.
 
-J* is the best of the paper's periodic cases (as laws H(h_j - c), learner.periodic); the
-fresh-seed comparison divides each seed's J by a baseline measured on that same seed's
-plant, for the law and for the reference alike.
+Both sides use the sweep's convention: on each plant seed, J = window mean Cp divided by
+the mean Cp of a baseline measured on the same seed with the same timeline.
 """
 
 from __future__ import annotations
@@ -10,53 +9,61 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import numpy as np
-
 from learner.evaluators.base import Timeline
-from learner.periodic import periodic_grid
 from protocol.law import LawSpec
-
-BASELINE_SEED_OFFSET = 1_000_003
 
 
 @dataclass(frozen=True)
 class Reference:
-    """The best periodic forcing found: its law, a label and its mean J over the sweep seeds."""
+    """The best periodic forcing of a sweep: its case, label and mean J over the sweep's seeds."""
 
-    law: LawSpec
+    case: object
     label: str
     mean_j: float
+    std_j: float
 
 
-def periodic_law(expression: str) -> LawSpec:
-    """A periodic forcing H(h_j - c) as a law reading h1..h9 (its threshold is its one constant)."""
-    from learner.lgp import law_from_expression, literals_in_expression
+def _settings(timeline: Timeline, seeds: Sequence[int]) -> object:
+    from sim_plant.sweep import SweepSettings
 
-    inputs = [f"h{j}" for j in range(1, 10)]
-    return law_from_expression(expression, inputs, 1, literals_in_expression(expression))
+    return SweepSettings(
+        seeds=tuple(seeds),
+        rest_s=timeline.rest_s,
+        settle_s=timeline.settle_s,
+        window_s=timeline.window_s,
+        baseline_window_s=timeline.baseline_window_s,
+    )
 
 
-def reevaluate(law: LawSpec, timeline: Timeline, seeds: Sequence[int]) -> list[float]:
-    """J of ``law`` on each plant seed, divided by a baseline of the same plant configuration."""
+def best_periodic_forcing(timeline: Timeline, seeds: Sequence[int], workers: int = 1) -> Reference:
+    """Sweep the paper's periodic cases on ``seeds``; the case of lowest mean J."""
+    from sim_plant.sweep import best_row, paper_cases, run_sweep
+
+    best = best_row(run_sweep(paper_cases(), _settings(timeline, seeds), workers=workers))  # type: ignore[arg-type]
+    return Reference(best.case, best.label(), best.j_mean, best.j_std)
+
+
+def reference_on_seeds(reference: Reference, timeline: Timeline, seeds: Sequence[int]) -> list[float]:
+    """J of the reference case on each of ``seeds`` (the sweep's per-seed baselines)."""
+    from sim_plant.sweep import run_sweep
+
+    row = run_sweep([reference.case], _settings(timeline, seeds))[0]  # type: ignore[list-item, arg-type]
+    return list(row.j)
+
+
+def law_on_seeds(law: LawSpec, timeline: Timeline, seeds: Sequence[int]) -> list[float]:
+    """J of ``law`` on each of ``seeds``, divided by the sweep's baseline of the same seed."""
     from rt_loop import batch
     from rt_loop.compile import compile_law
+    from sim_plant.config import PlantConfig
+    from sim_plant.sweep import measure_baselines
 
+    config = PlantConfig()
+    baselines = measure_baselines(_settings(timeline, seeds), config)  # type: ignore[arg-type]
     compiled = compile_law(law)
-    values = []
-    for seed in seeds:
-        baseline = batch.measure_baseline(seed + BASELINE_SEED_OFFSET, timeline).result.mean_cp
-        values.append(float(batch.evaluate_law(compiled, seed, timeline, baseline_mean_cp=baseline).result.j or 0.0))
-    return values
-
-
-def best_periodic_forcing(timeline: Timeline, seeds: Sequence[int], selection: str = "paper") -> Reference:
-    """Evaluate every periodic case on ``seeds`` and return the one of lowest mean J."""
-    best: Reference | None = None
-    for case in periodic_grid(selection):
-        law = periodic_law(case.expression)
-        mean_j = float(np.mean(reevaluate(law, timeline, seeds)))
-        label = f"St_H {case.strouhal:.2f}, duty {case.duty:.0%} ({case.expression})"
-        if best is None or mean_j < best.mean_j:
-            best = Reference(law, label, mean_j)
-    assert best is not None
-    return best
+    return [
+        float(
+            batch.evaluate_law(compiled, seed, timeline, plant_config=config).result.mean_cp / baselines[seed]
+        )
+        for seed in seeds
+    ]

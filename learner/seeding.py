@@ -55,15 +55,20 @@ def seed_sources(config: CampaignConfig) -> list[SeedSource]:
             except ValueError as exc:
                 raise ConfigError(f"seeding.expressions[{position}]: {exc}") from None
         sources.append(SeedSource("expression", "; ".join(texts), tuple(literals), texts))
-    for position, item in enumerate(config.seeding.campaigns):
-        for law_hash, law in _campaign_laws(item.store, item.top, f"seeding.campaigns[{position}]"):
+    for position, campaign in enumerate(config.seeding.campaigns):
+        where = f"seeding.campaigns[{position}]"
+        for law_hash, law in _campaign_laws(campaign.store, campaign.top, where):
             used = _constants_used(law)
-            sources.append(SeedSource("campaign", f"{item.store}#{law_hash}", tuple(used), law=law))
+            sources.append(SeedSource("campaign", f"{campaign.store}#{law_hash}", tuple(used), law=law))
     if config.seeding.periodic_grid != "none":
         for case in periodic_grid(config.seeding.periodic_grid):
             sources.append(
-                SeedSource("periodic", f"St_H {case.strouhal:.2f} duty {case.duty:.3f}", (case.threshold,),
-                           (case.expression,))
+                SeedSource(
+                    "periodic",
+                    f"St_H {case.strouhal:.2f} duty {case.duty:.3f}",
+                    (case.threshold,),
+                    (case.expression,),
+                )
             )
     return sources
 
@@ -90,15 +95,21 @@ def _from_expressions(texts: tuple[str, ...], shape: LawShape) -> LawSpec:
     if len(texts) == 1:
         text = texts[0]
         if shape.n_outputs == 4 and "b1" not in text:
-            single = law_from_expression(text, list(shape.inputs), 1, list(shape.constants), list(shape.operators))
+            single = law_from_expression(
+                text, list(shape.inputs), 1, list(shape.constants), list(shape.operators)
+            )
             return adapt_law(single, shape)
-        return law_from_expression(text, list(shape.inputs), shape.n_outputs, list(shape.constants),
-                                   list(shape.operators))
+        return law_from_expression(
+            text, list(shape.inputs), shape.n_outputs, list(shape.constants), list(shape.operators)
+        )
     if len(texts) != shape.n_outputs:
-        raise ValueError(f"{len(texts)} expressions for a {shape.n_outputs}-output law; give 1 or {shape.n_outputs}")
+        raise ValueError(
+            f"{len(texts)} expressions for a {shape.n_outputs}-output law; give 1 or {shape.n_outputs}"
+        )
     joined = "; ".join(f"b{e + 1} = {text}" for e, text in enumerate(texts))
-    return law_from_expression(joined, list(shape.inputs), shape.n_outputs, list(shape.constants),
-                               list(shape.operators))
+    return law_from_expression(
+        joined, list(shape.inputs), shape.n_outputs, list(shape.constants), list(shape.operators)
+    )
 
 
 def adapt_law(law: LawSpec, shape: LawShape) -> LawSpec:
@@ -134,16 +145,22 @@ def adapt_law(law: LawSpec, shape: LawShape) -> LawSpec:
             mapping[law.first_constant_register + c_index] = first_constant + table[value.hex()]
     operator_index = {name: i for i, name in enumerate(shape.operators)}
     rows: list[tuple[int, int, int, int]] = []
-    for row, (op1, op2, op, dest) in enumerate(effective.instructions):
+    for row, (op1, op2, _, dest) in enumerate(effective.instructions):
         name = effective.operator_name(row)
         if name not in operator_index:
             raise ValueError(f"the law uses operator {name!r}, which the campaign's operators lack")
         unary = OPERATOR_ARITY[name] == 1
         try:
-            new = (mapping[op1], mapping[op1] if unary else mapping[op2], operator_index[name], mapping[dest])
+            new = (
+                mapping[op1],
+                mapping[op1] if unary else mapping[op2],
+                operator_index[name],
+                mapping[dest],
+            )
         except KeyError as exc:
             raise ValueError(
-                f"the law's constant {law.constants[exc.args[0] - law.first_constant_register]!r} is not in the "
+                f"the law's constant {law.constants[exc.args[0] - law.first_constant_register]!r} "
+                "is not in the "
                 "campaign's constant table (seed literals must join it)"
             ) from None
         rows.append(new)

@@ -42,17 +42,21 @@ def should_stop(
         reference = best_costs[-1 - k]
         if reference - best <= stopping.min_improvement:
             return StopDecision(
-                True, f"no improvement of the best J by more than {stopping.min_improvement} over {k} generations"
+                True,
+                f"no improvement of the best J by more than {stopping.min_improvement} over {k} generations",
             )
     budget = stopping.max_evaluations
     if budget and evaluations_used + evaluations_last_generation > budget:
         return StopDecision(
             True,
-            f"evaluation budget: {evaluations_used} used, another generation (~{evaluations_last_generation}) "
+            f"evaluation budget: {evaluations_used} used, another generation "
+            f"(~{evaluations_last_generation}) "
             f"would pass {budget}",
         )
     if next_generation_recorded:
         return StopDecision(False)
     if stopping.max_wall_time_s and elapsed_s >= stopping.max_wall_time_s:
-        return StopDecision(True, f"wall-time budget of {stopping.max_wall_time_s:g} s spent ({elapsed_s:.1f} s)")
+        return StopDecision(
+            True, f"wall-time budget of {stopping.max_wall_time_s:g} s spent ({elapsed_s:.1f} s)"
+        )
     return StopDecision(False)

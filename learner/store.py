@@ -112,6 +112,13 @@ CREATE TABLE IF NOT EXISTS traces (
     commands BLOB,
     PRIMARY KEY (eval_idx, kind)
 );
+CREATE TABLE IF NOT EXISTS companion_results (
+    eval_idx INTEGER NOT NULL REFERENCES evaluations(idx),
+    position INTEGER NOT NULL,
+    source TEXT NOT NULL,
+    result_json TEXT NOT NULL,
+    PRIMARY KEY (eval_idx, position)
+);
 CREATE TABLE IF NOT EXISTS rankings (
     generation INTEGER NOT NULL,
     rank INTEGER NOT NULL,
@@ -130,6 +137,12 @@ CREATE TABLE IF NOT EXISTS stops (
     stopped_utc TEXT NOT NULL
 );
 """
+
+
+TABLES = (
+    "meta", "runs", "laws", "generations", "individuals", "evaluations", "traces", "companion_results",
+    "rankings", "stops",
+)
 
 
 def utc_now() -> str:
@@ -208,13 +221,16 @@ class CampaignStore:
         if not create and not self.path.is_file():
             raise StoreError(f"campaign store {str(self.path)!r} does not exist")
         if create and not self.path.parent.is_dir():
-            raise StoreError(f"directory {str(self.path.parent)!r} for the store does not exist; create it first")
+            raise StoreError(
+                f"directory {str(self.path.parent)!r} for the store does not exist; create it first"
+            )
         try:
             self._db = sqlite3.connect(self.path, isolation_level=None, timeout=30.0, check_same_thread=False)
             self._db.execute("PRAGMA journal_mode=WAL")
             self._db.execute(f"PRAGMA synchronous={'FULL' if durable else 'NORMAL'}")
             self._db.execute("PRAGMA foreign_keys=ON")
             if create:
+                self._check_foreign_tables()
                 self._db.executescript(SCHEMA)
             else:
                 self._check_schema()
@@ -222,7 +238,17 @@ class CampaignStore:
             raise StoreError(f"{str(self.path)!r} is not a campaign store: {exc}") from None
         self.run_id: int | None = None
         self._run_started = time.monotonic()
-        self._run_elapsed_before = 0.0
+
+    def _check_foreign_tables(self) -> None:
+        """A file holding tables of some other database is not made into a store."""
+        tables = {row[0] for row in self._db.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+        foreign = sorted(tables - set(TABLES))
+        if foreign:
+            self._db.close()
+            raise StoreError(
+                f"{str(self.path)!r} is not a campaign store (it holds tables {', '.join(foreign)}); "
+                "give another --store"
+            )
 
     def _check_schema(self) -> None:
         tables = {row[0] for row in self._db.execute("SELECT name FROM sqlite_master WHERE type='table'")}
@@ -256,8 +282,12 @@ class CampaignStore:
             existing = db.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()
             if existing is not None:
                 return False
-            rows = {"schema_version": str(SCHEMA_VERSION), "created_utc": utc_now(),
-                    "software_version": SOFTWARE_VERSION, **values}
+            rows = {
+                "schema_version": str(SCHEMA_VERSION),
+                "created_utc": utc_now(),
+                "software_version": SOFTWARE_VERSION,
+                **values,
+            }
             db.executemany("INSERT INTO meta(key, value) VALUES (?, ?)", rows.items())
         return True
 
@@ -273,7 +303,8 @@ class CampaignStore:
         now = utc_now()
         with self.transaction() as db:
             cursor = db.execute(
-                "INSERT INTO runs(started_utc, last_active_utc, elapsed_s, command, evaluator, host, pid, status)"
+                "INSERT INTO runs(started_utc, last_active_utc, elapsed_s, command, evaluator, host, pid,"
+                " status)"
                 " VALUES (?, ?, 0, ?, ?, ?, ?, 'running')",
                 (now, now, command, evaluator, socket.gethostname(), os.getpid()),
             )
@@ -304,17 +335,21 @@ class CampaignStore:
     def recorded_evaluations(self) -> dict[int, RecordedEvaluation]:
         """Every committed evaluation by index (what a resumed campaign replays)."""
         rows = self._db.execute(
-            "SELECT idx, kind, purpose, generation, law_hash, seed, j, mean_cp, valid, result_json FROM evaluations"
+            "SELECT idx, kind, purpose, generation, law_hash, seed, j, mean_cp, valid, result_json"
+            " FROM evaluations"
         ).fetchall()
         return {
-            row[0]: RecordedEvaluation(row[0], row[1], row[2], row[3], row[4], row[5], row[6], row[7], bool(row[8]), row[9])
+            row[0]: RecordedEvaluation(
+                row[0], row[1], row[2], row[3], row[4], row[5], row[6], row[7], bool(row[8]), row[9]
+            )
             for row in rows
         }
 
     def trace(self, eval_idx: int, kind: str = "short") -> TraceBlob | None:
         """A stored trace of one evaluation, or None."""
         row = self._db.execute(
-            "SELECT start_sample, n_samples, n_channels, cp, commands FROM traces WHERE eval_idx = ? AND kind = ?",
+            "SELECT start_sample, n_samples, n_channels, cp, commands FROM traces"
+            " WHERE eval_idx = ? AND kind = ?",
             (eval_idx, kind),
         ).fetchone()
         if row is None:
@@ -328,25 +363,59 @@ class CampaignStore:
         now = utc_now()
         rows = []
         traces = []
+        companions = []
         for completed, context in items:
             result = completed.result
-            duty = result.duty_cycle[0] if context.get("n_outputs", 1) == 1 else sum(result.duty_cycle) / len(result.duty_cycle)
-            switches = result.switch_count[0] if context.get("n_outputs", 1) == 1 else sum(result.switch_count)
-            rows.append((
-                completed.index, context["kind"], context["purpose"], context["generation"],
-                context.get("law_hash"), context.get("merge_key"), context["seed"],
-                result.j, result.mean_cp, int(result.valid), context.get("baseline_idx"),
-                result.baseline_mean_cp, float(duty), int(switches), result.model_dump_json(),
-                completed.source, self.run_id or 0, now,
-            ))
+            duty = (
+                result.duty_cycle[0]
+                if context.get("n_outputs", 1) == 1
+                else sum(result.duty_cycle) / len(result.duty_cycle)
+            )
+            switches = (
+                result.switch_count[0] if context.get("n_outputs", 1) == 1 else sum(result.switch_count)
+            )
+            rows.append(
+                (
+                    completed.index,
+                    context["kind"],
+                    context["purpose"],
+                    context["generation"],
+                    context.get("law_hash"),
+                    context.get("merge_key"),
+                    context["seed"],
+                    result.j,
+                    result.mean_cp,
+                    int(result.valid),
+                    context.get("baseline_idx"),
+                    result.baseline_mean_cp,
+                    float(duty),
+                    int(switches),
+                    result.model_dump_json(),
+                    completed.source,
+                    self.run_id or 0,
+                    now,
+                )
+            )
+            for position, (source, companion) in enumerate(completed.companions):
+                companions.append((completed.index, position, source, companion.model_dump_json()))
             for kind, blob in (("short", completed.short_trace), ("full", completed.full_trace)):
                 if blob is not None:
-                    traces.append((completed.index, kind, blob.start_sample, blob.n_samples, blob.n_channels,
-                                   blob.cp, blob.commands))
+                    traces.append(
+                        (
+                            completed.index,
+                            kind,
+                            blob.start_sample,
+                            blob.n_samples,
+                            blob.n_channels,
+                            blob.cp,
+                            blob.commands,
+                        )
+                    )
         with self.transaction() as db:
             db.executemany(
-                "INSERT INTO evaluations(idx, kind, purpose, generation, law_hash, merge_key, seed, j, mean_cp,"
-                " valid, baseline_idx, baseline_mean_cp, duty_cycle, switches, result_json, source, run, committed_utc)"
+                "INSERT INTO evaluations(idx, kind, purpose, generation, law_hash, merge_key, seed, j,"
+                " mean_cp, valid, baseline_idx, baseline_mean_cp, duty_cycle, switches, result_json, source,"
+                " run, committed_utc)"
                 " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 rows,
             )
@@ -354,6 +423,10 @@ class CampaignStore:
                 "INSERT INTO traces(eval_idx, kind, start_sample, n_samples, n_channels, cp, commands)"
                 " VALUES (?, ?, ?, ?, ?, ?, ?)",
                 traces,
+            )
+            db.executemany(
+                "INSERT INTO companion_results(eval_idx, position, source, result_json) VALUES (?, ?, ?, ?)",
+                companions,
             )
             if self.run_id is not None:
                 db.execute(
@@ -372,7 +445,11 @@ class CampaignStore:
         return dict(zip([c[0] for c in cursor.description], row, strict=True))
 
     def start_generation(
-        self, generation: int, rng_state: str, laws: Iterable[LawRow], individuals: Sequence[IndividualRow]
+        self,
+        generation: int,
+        rng_state: str,
+        laws: Iterable[LawRow],
+        individuals: Sequence[IndividualRow],
     ) -> None:
         """Record a generation's individuals (and new laws) with the RNG state that bred them."""
         with self.transaction() as db:
@@ -383,14 +460,37 @@ class CampaignStore:
             db.executemany(
                 "INSERT OR IGNORE INTO laws(law_hash, effective_json, n_effective, inputs_read,"
                 " reads_only_harmonics, actuation_key, first_generation) VALUES (?, ?, ?, ?, ?, ?, ?)",
-                [(law.law_hash, law.effective_json, law.n_effective, json.dumps(law.inputs_read),
-                  int(law.reads_only_harmonics), law.actuation_key, law.first_generation) for law in laws],
+                [
+                    (
+                        law.law_hash,
+                        law.effective_json,
+                        law.n_effective,
+                        json.dumps(law.inputs_read),
+                        int(law.reads_only_harmonics),
+                        law.actuation_key,
+                        law.first_generation,
+                    )
+                    for law in laws
+                ],
             )
             db.executemany(
                 "INSERT INTO individuals(generation, position, law_hash, merge_key, law_json, n_instructions,"
                 " operator, parents, origin, preeval) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                [(ind.generation, ind.position, ind.law_hash, ind.merge_key, ind.law_json, ind.n_instructions,
-                  ind.operator, json.dumps(ind.parents), ind.origin, ind.preeval) for ind in individuals],
+                [
+                    (
+                        ind.generation,
+                        ind.position,
+                        ind.law_hash,
+                        ind.merge_key,
+                        ind.law_json,
+                        ind.n_instructions,
+                        ind.operator,
+                        json.dumps(ind.parents),
+                        ind.origin,
+                        ind.preeval,
+                    )
+                    for ind in individuals
+                ],
             )
 
     def individual_hashes(self, generation: int) -> list[str]:
@@ -403,20 +503,37 @@ class CampaignStore:
     def set_generation_baseline(self, generation: int, baseline_idx: int) -> None:
         """The baseline evaluation the generation's J values are divided by."""
         with self.transaction() as db:
-            db.execute("UPDATE generations SET baseline_idx = ? WHERE generation = ?", (baseline_idx, generation))
+            db.execute(
+                "UPDATE generations SET baseline_idx = ? WHERE generation = ?",
+                (baseline_idx, generation),
+            )
 
     def record_ranking(self, generation: int, ranking: Sequence[RankingRow], n_evaluations: int) -> None:
         """A generation's final ranking (after re-evaluations); written once."""
         best = ranking[0]
         with self.transaction() as db:
-            exists = db.execute("SELECT 1 FROM rankings WHERE generation = ? LIMIT 1", (generation,)).fetchone()
+            exists = db.execute(
+                "SELECT 1 FROM rankings WHERE generation = ? LIMIT 1", (generation,)
+            ).fetchone()
             if exists is not None:
                 return
             db.executemany(
                 "INSERT INTO rankings(generation, rank, position, law_hash, merge_key, cost, n_evaluations,"
                 " cost_std, status) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                [(generation, r.rank, r.position, r.law_hash, r.merge_key, r.cost, r.n_evaluations, r.cost_std,
-                  r.status) for r in ranking],
+                [
+                    (
+                        generation,
+                        r.rank,
+                        r.position,
+                        r.law_hash,
+                        r.merge_key,
+                        r.cost,
+                        r.n_evaluations,
+                        r.cost_std,
+                        r.status,
+                    )
+                    for r in ranking
+                ],
             )
             db.execute(
                 "UPDATE generations SET ranked_utc = ?, best_position = ?, best_hash = ?, best_cost = ?,"
@@ -434,7 +551,10 @@ class CampaignStore:
 
     def laws_without_expressions(self, limit: int | None = None) -> list[tuple[str, str]]:
         """(hash, effective law JSON) of laws whose expressions are not rendered yet."""
-        query = "SELECT law_hash, effective_json FROM laws WHERE simplified_expression IS NULL ORDER BY first_generation"
+        query = (
+            "SELECT law_hash, effective_json FROM laws WHERE simplified_expression IS NULL"
+            " ORDER BY first_generation"
+        )
         if limit is not None:
             query += f" LIMIT {int(limit)}"
         return [(row[0], row[1]) for row in self._db.execute(query).fetchall()]

@@ -69,7 +69,9 @@ class Baseline(_Message):
     eval_id: Name
     settle_s: Annotated[float, Field(ge=0, le=3600, allow_inf_nan=False)] | None = None
     window_s: Seconds | None = None
-    trace_s: Annotated[float, Field(ge=0, le=60, allow_inf_nan=False)] = 1.0
+    trace_s: Annotated[float, Field(ge=0, le=60, allow_inf_nan=False)] | None = Field(
+        default=None, description="seconds of unforced Cp returned inline; nil: 1 s (at most the window)"
+    )
     record_trace: bool = False
 
 

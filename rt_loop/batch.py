@@ -107,14 +107,25 @@ class BatchEvaluation:
 
 @kernel_jit
 def _evaluate(
-    pf: NDArray[np.float64], shapes: NDArray[np.float64], table: NDArray[np.float64],
-    xf: NDArray[np.float64], xi: NDArray[np.int64], rng: NDArray[np.uint64],
-    law_i: NDArray[np.int32], law_f: NDArray[np.float64],
-    off_i: NDArray[np.int32], off_f: NDArray[np.float64],
-    kf: NDArray[np.float64], ki: NDArray[np.int64],
-    n_rest: int, n_settle: int, n_window: int,
+    pf: NDArray[np.float64],
+    shapes: NDArray[np.float64],
+    table: NDArray[np.float64],
+    xf: NDArray[np.float64],
+    xi: NDArray[np.int64],
+    rng: NDArray[np.uint64],
+    law_i: NDArray[np.int32],
+    law_f: NDArray[np.float64],
+    off_i: NDArray[np.int32],
+    off_f: NDArray[np.float64],
+    kf: NDArray[np.float64],
+    ki: NDArray[np.int64],
+    n_rest: int,
+    n_settle: int,
+    n_window: int,
     bacc: NDArray[np.float64],
-    cp_trace: NDArray[np.float64], line_trace: NDArray[np.uint8], diag_trace: NDArray[np.float64],
+    cp_trace: NDArray[np.float64],
+    line_trace: NDArray[np.uint8],
+    diag_trace: NDArray[np.float64],
 ) -> None:
     """Rest -> law (settle, window) -> stop, plant step then kernel tick per sample."""
     record = cp_trace.shape[0] > 0
@@ -183,8 +194,13 @@ def _samples(seconds: float, config: PlantConfig, name: str) -> int:
 
 
 def _run(
-    law: CompiledLaw, seed: int, rest_s: float, settle_s: float, window_s: float,
-    config: PlantConfig, record_trace: bool,
+    law: CompiledLaw,
+    seed: int,
+    rest_s: float,
+    settle_s: float,
+    window_s: float,
+    config: PlantConfig,
+    record_trace: bool,
 ) -> tuple[NDArray[np.float64], WindowStats, BatchTrace | None, int, int, float]:
     n_rest = _samples(rest_s, config, "rest_s")
     n_settle = _samples(settle_s, config, "settle_s")
@@ -199,27 +215,59 @@ def _run(
     line_trace = np.zeros((n_total, N_EDGES), dtype=np.uint8)
     diag_trace = np.zeros((n_total, PL.N_DIAG), dtype=np.float64)
     started = time.perf_counter()
-    _evaluate(arrays.pf, arrays.shapes, arrays.table, arrays.xf, arrays.xi, arrays.rng,
-              law.law_i, law.law_f, OFF_LAW.law_i, OFF_LAW.law_f, state.f, state.i,
-              n_rest, n_settle, n_window, bacc, cp_trace, line_trace, diag_trace)
+    _evaluate(
+        arrays.pf,
+        arrays.shapes,
+        arrays.table,
+        arrays.xf,
+        arrays.xi,
+        arrays.rng,
+        law.law_i,
+        law.law_f,
+        OFF_LAW.law_i,
+        OFF_LAW.law_f,
+        state.f,
+        state.i,
+        n_rest,
+        n_settle,
+        n_window,
+        bacc,
+        cp_trace,
+        line_trace,
+        diag_trace,
+    )
     wall_s = time.perf_counter() - started
     trace = None
     if record_trace:
         used = n_rest + n_settle + n_window + int(bacc[B_STOP_TICKS])
-        trace = BatchTrace(cp=cp_trace[:used], lines=line_trace[:used], diag=diag_trace[:used],
-                           law_start=n_rest, window_start=n_rest + n_settle,
-                           window_end=n_rest + n_settle + n_window)
+        trace = BatchTrace(
+            cp=cp_trace[:used],
+            lines=line_trace[:used],
+            diag=diag_trace[:used],
+            law_start=n_rest,
+            window_start=n_rest + n_settle,
+            window_end=n_rest + n_settle + n_window,
+        )
     return bacc, window_stats(state), trace, n_rest + n_settle, n_window, wall_s
 
 
 def _result(
-    kind: Literal["law", "baseline"], law: CompiledLaw, seed: int, rest_s: float, settle_s: float, window_s: float,
-    config: PlantConfig, record_trace: bool, baseline_mean_cp: float | None,
-    baseline_id: str | None, q_pa: float,
+    kind: Literal["law", "baseline"],
+    law: CompiledLaw,
+    seed: int,
+    rest_s: float,
+    settle_s: float,
+    window_s: float,
+    config: PlantConfig,
+    record_trace: bool,
+    baseline_mean_cp: float | None,
+    baseline_id: str | None,
+    q_pa: float,
 ) -> BatchEvaluation:
     started_utc = datetime.now(UTC)
     bacc, stats, trace, first_window_sample, n_window, wall_s = _run(
-        law, seed, rest_s, settle_s, window_s, config, record_trace)
+        law, seed, rest_s, settle_s, window_s, config, record_trace
+    )
     ticks = stats.window_ticks
     mean_cp = stats.mean_cp
     j = None if baseline_mean_cp is None else mean_cp / baseline_mean_cp
@@ -285,8 +333,19 @@ def evaluate_law(
     config = plant_config if plant_config is not None else PlantConfig()
     if baseline_mean_cp is not None and not (np.isfinite(baseline_mean_cp) and baseline_mean_cp != 0.0):
         raise ValueError(f"baseline_mean_cp = {baseline_mean_cp!r}; J needs a finite, non-zero baseline")
-    return _result("law", law, seed, t.rest_s, t.settle_s, t.window_s, config, record_trace,
-                   baseline_mean_cp, baseline_id, q_pa)
+    return _result(
+        "law",
+        law,
+        seed,
+        t.rest_s,
+        t.settle_s,
+        t.window_s,
+        config,
+        record_trace,
+        baseline_mean_cp,
+        baseline_id,
+        q_pa,
+    )
 
 
 def measure_baseline(
@@ -299,8 +358,19 @@ def measure_baseline(
     """The unforced reference: the same timeline with valves OFF, window ``baseline_window_s``."""
     t = timeline if timeline is not None else Timeline()
     config = plant_config if plant_config is not None else PlantConfig()
-    return _result("baseline", OFF_LAW, seed, t.rest_s, t.settle_s, t.baseline_window_s, config,
-                   record_trace, None, None, q_pa)
+    return _result(
+        "baseline",
+        OFF_LAW,
+        seed,
+        t.rest_s,
+        t.settle_s,
+        t.baseline_window_s,
+        config,
+        record_trace,
+        None,
+        None,
+        q_pa,
+    )
 
 
 def unforced_trace(

@@ -196,7 +196,7 @@ class LoopClient:
         window_s: float | None = None,
         *,
         settle_s: float | None = None,
-        trace_s: float = 1.0,
+        trace_s: float | None = None,
         record_trace: bool = False,
         eval_id: str | None = None,
     ) -> str:

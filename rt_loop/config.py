@@ -37,6 +37,7 @@ class LoopConfig(BaseModel):
     rt_priority: int = Field(default=80, ge=1, le=99)
     cpu: int | None = Field(default=None, ge=0, description="CPU to pin the loop to; None: the last one")
     mlock: bool = True
+    freeze_gc: bool = Field(default=True, description="freeze and disable gc after warm-up (paced clocks)")
     timer_slack_ns: int = Field(default=1, ge=1, le=50_000_000)
     sleep_margin_us: float = Field(default=100.0, ge=0, le=10_000)
     handle_slack_us: float = Field(default=250.0, ge=0, le=10_000, description="handle a message only with this much time left before the next deadline"

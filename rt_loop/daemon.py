@@ -167,6 +167,8 @@ class LoopDaemon:
         self._stop_signal: int | None = None
         self._log_queue: list[dict[str, Any]] = []
         self._chores_due = False
+        self._next_housekeeping = 0
+        self._local_holder: bytes | None = None
         self._resend: deque[str] = deque()
         self._next_resend_ns = 0
         self._next_heartbeat_ns = 0
@@ -227,7 +229,8 @@ class LoopDaemon:
             unacked=len(self.spool),
             loop_id=self.loop_id,
         )
-        freeze_gc(self.realtime)
+        if self.config.freeze_gc and self.clock != "unpaced":
+            freeze_gc(self.realtime)
         if self.config.ready_file is not None:
             tmp = self.config.ready_file.with_name(self.config.ready_file.name + ".tmp")
             tmp.write_text(self.endpoint + "\n")
@@ -267,8 +270,16 @@ class LoopDaemon:
         self.shutting_down = True
         self.notify("STOPPING=1")
         self.daq.safe_state()
+        self.kstate.i[L.I_LINE : L.I_LINE + L.NL] = 0
         drop_realtime(self.realtime)
-        log.info("loop_stopping", signal=self._stop_signal, state=self.state.value, tick=self.k)
+        latched = getattr(self.daq, "latched_lines", None)
+        log.info(
+            "loop_stopping",
+            signal=self._stop_signal,
+            state=self.state.value,
+            tick=self.k,
+            daq_lines=None if latched is None else [int(v) for v in latched],
+        )
         try:
             self.daq.close()
         except DaqError as exc:
@@ -306,7 +317,6 @@ class LoopDaemon:
         slack = self.handle_slack_ns
         sim_diag = self.sim_diag
         stop_at = None if max_ticks is None else self.ticks_run + max_ticks
-        hk = self.ticks_run + _HOUSEKEEPING_TICKS
         if hardware:
             anchor_ns = pc()
             anchor_k = self.k + 1
@@ -374,12 +384,12 @@ class LoopDaemon:
                 self._phase_end()
             if server is not None and server.readable() and (not software or deadline + period - pc() > slack):
                 self._service_one(server)
-            if self.ticks_run >= hk or self._chores_due:
+            if self.ticks_run >= self._next_housekeeping or self._chores_due:
                 if not software or deadline + period - pc() > slack:
                     self._housekeeping(pc())
-                    hk = self.ticks_run + _HOUSEKEEPING_TICKS
+                    self._next_housekeeping = self.ticks_run + _HOUSEKEEPING_TICKS
                 else:
-                    hk = self.ticks_run + 1
+                    self._next_housekeeping = self.ticks_run + 1
 
     def _p0_recovered(self) -> bool:
         """True once the reservoir-pressure auxiliary reads at least ``rest_p0_recovered``."""
@@ -527,12 +537,16 @@ class LoopDaemon:
         self._transition(LoopState.FAULT, reason)
 
     def _reject_dropped(self, job: Job, code: ErrorCode, message: str) -> None:
-        lease = self.server.lease if self.server is not None else None
-        reply = Rejected(id=job.request_id, code=code, message=message, eval_id=job.eval_id)
-        if lease is not None:
-            self._send(lease.identity, reply)
-        elif self.server is None:
-            self._send(b"", reply)
+        holder = self._holder()
+        if holder is not None:
+            self._send(holder, Rejected(id=job.request_id, code=code, message=message, eval_id=job.eval_id))
+
+    def _holder(self) -> bytes | None:
+        """Socket identity of the lease holder (without a socket: the last ``hello`` sender)."""
+        if self.server is None:
+            return self._local_holder
+        lease = self.server.lease
+        return lease.identity if lease is not None else None
 
     # ------------------------------------------------------------------ results
 
@@ -578,11 +592,9 @@ class LoopDaemon:
              "j": result.j, "valid": result.valid, "reasons": result.invalid_reasons,
              "missed": result.timing.missed_deadlines, "lateness_p999_us": result.timing.lateness_p999_us}
         )
-        lease = self.server.lease if self.server is not None else None
-        if lease is not None:
-            self.server.send_bytes(lease.identity, payload)  # type: ignore[union-attr]
-        elif self.server is None:
-            self._send(b"", payload)
+        holder = self._holder()
+        if holder is not None:
+            self._send(holder, payload)
         if self.state is not LoopState.FAULT:
             if job.window_missed > self.config.fault_missed_per_window:
                 self._enter_fault(
@@ -712,6 +724,7 @@ class LoopDaemon:
             if lease is not None and lease.client_id != request.client_id:
                 self._lease_lapsed("another client said hello after the lease lapsed")
             session = server.take_lease(request.client_id, identity).session
+        self._local_holder = identity
         self._log_queue.append({"event": "lease_taken", "client_id": request.client_id})
         self._send(identity, self._welcome(request, session))
         self._resend.clear()
@@ -918,6 +931,7 @@ class LoopDaemon:
         """Drop the queue and the lease; a running evaluation finishes and its result is kept."""
         server = self.server
         lease = server.release_lease() if server is not None else None
+        self._local_holder = None
         dropped = [job.eval_id for job in self.queue]
         self.queue.clear()
         job = self.current
@@ -953,16 +967,17 @@ class LoopDaemon:
         self._chores_due = False
         if self._pitot_index() is not None:
             self._sample_pitot()
-        if server is not None and server.lease is not None:
+        holder = self._holder()
+        if holder is not None:
             if not self._resend and now_ns >= self._next_resend_ns:
                 self._resend.extend(self.spool.ids())
                 self._next_resend_ns = now_ns + int(config.resend_interval_s * 1e9)
-            while self._resend:
-                result_id = self._resend.popleft()
-                entry = self.spool.get(result_id)
+            budget = 8 if self.state in (LoopState.IDLE, LoopState.FAULT) else 1
+            while self._resend and budget:
+                entry = self.spool.get(self._resend.popleft())
                 if entry is not None:
-                    server.send_bytes(server.lease.identity, entry)
-                    break
+                    self._send(holder, entry)
+                    budget -= 1
         if now_ns >= self._next_watchdog_ns:
             self._watchdog(now_ns)
         if now_ns >= self._next_second_ns:

@@ -24,6 +24,10 @@ from rt_loop.recorder import TraceBuffer
 from rt_loop.replay import REPLAY_LAW, commands_from_bytes
 
 
+DEFAULT_UNFORCED_S = 1.0
+"""Seconds of unforced Cp a baseline returns inline when the request names none."""
+
+
 class JobRejected(Exception):
     """A request the loop turns down; ``code`` goes into the ``rejected`` reply."""
 
@@ -144,7 +148,9 @@ def baseline_job(request: Baseline, config: LoopConfig, rate_hz: int) -> Job:
             f"baseline window_s = {request.window_s} is below the loop's min_baseline_window_s = "
             f"{config.min_baseline_window_s} (the architecture asks T_baseline >= 10 s on the rig)",
         )
-    unforced = _ticks(request.trace_s, rate_hz)
+    unforced = window if request.trace_s is None else _ticks(request.trace_s, rate_hz)
+    if request.trace_s is None:
+        unforced = min(window, _ticks(DEFAULT_UNFORCED_S, rate_hz))
     if unforced > window:
         raise JobRejected(ErrorCode.OUT_OF_RANGE, f"trace_s = {request.trace_s} exceeds the baseline window")
     settle = _settle(request.settle_s, config, rate_hz)

@@ -15,3 +15,13 @@ JIT_OPTIONS: dict[str, Any] = {"cache": True, "error_model": "numpy", "fastmath"
 def plant_jit(function: F) -> F:
     """Compile ``function`` with the plant's kernel options (same flags as rt_loop's kernel)."""
     return numba.njit(**JIT_OPTIONS)(function)  # type: ignore[no-any-return]
+
+
+def plant_jit_inline(function: F) -> F:
+    """Like ``plant_jit``, inlined into its njit callers at numba IR level.
+
+    Separately compiled (cached) njit functions are called through a pointer, never inlined
+    by LLVM; for the small helpers called ~50 times per sample that call costs more than
+    their body, so they are inlined at the numba level instead.
+    """
+    return numba.njit(inline="always", **JIT_OPTIONS)(function)  # type: ignore[no-any-return]

@@ -11,7 +11,9 @@ from sim_plant.plant import Plant
 
 
 def calibrate_y2_ref(
-    config: PlantConfig | None = None, seeds: Sequence[int] = tuple(range(8)), seconds: float = 200.0,
+    config: PlantConfig | None = None,
+    seeds: Sequence[int] = tuple(range(8)),
+    seconds: float = 200.0,
     warmup_s: float = 2.0,
 ) -> float:
     """Unforced mean of y_w^2 over ``seeds`` x ``seconds`` (after ``warmup_s``), bistability on.

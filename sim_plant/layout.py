@@ -151,9 +151,24 @@ D_YW = 17  # lateral bistable state (0 when off)
 N_DIAG = 18
 
 DIAG_NAMES: tuple[str, ...] = (
-    "c_b", "d", "a2", "p0_bar", "m", "v3", "c_mu", "y_out",
-    "v_top_m_s", "v_bottom_m_s", "v_left_m_s", "v_right_m_s",
-    "x_top", "x_bottom", "x_left", "x_right", "mean_cp", "y_w",
+    "c_b",
+    "d",
+    "a2",
+    "p0_bar",
+    "m",
+    "v3",
+    "c_mu",
+    "y_out",
+    "v_top_m_s",
+    "v_bottom_m_s",
+    "v_left_m_s",
+    "v_right_m_s",
+    "x_top",
+    "x_bottom",
+    "x_left",
+    "x_right",
+    "mean_cp",
+    "y_w",
 )
 
 
@@ -280,9 +295,7 @@ def pack_shapes(config: PlantConfig) -> NDArray[np.float64]:
     return np.ascontiguousarray(shapes)
 
 
-def initial_state(
-    config: PlantConfig, multi_input: bool
-) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+def initial_state(config: PlantConfig, multi_input: bool) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
     """The note's initial state: zeros except P0 = p_l = Ps, q = 1, a_r = sqrt(sigma_A/l_A), y_w0."""
     xf = np.zeros(N_FLOAT_STATE, dtype=np.float64)
     xi = np.zeros(N_INT_STATE, dtype=np.int64)

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sim_plant import layout as L
-from sim_plant._jit import plant_jit
+from sim_plant._jit import plant_jit, plant_jit_inline
 from sim_plant.rng import LANE_MASK, XORSHIFT_MULTIPLIER, xorshift_next
 
 _S16 = np.uint64(16)
@@ -28,9 +28,10 @@ _S32 = np.uint64(32)
 _S48 = np.uint64(48)
 
 
-@plant_jit
-def _actuator_edge(pf: NDArray[np.float64], xf: NDArray[np.float64], base: int, b: float,
-                   p0: float, nsub: int) -> float:
+@plant_jit_inline
+def _actuator_edge(
+    pf: NDArray[np.float64], xf: NDArray[np.float64], base: int, b: float, p0: float, nsub: int
+) -> float:
     """Advance one edge's actuator over ``nsub`` sub-steps; return sum of x p_l over them."""
     i = xf[base + L.E_I]
     x = xf[base + L.E_X]
@@ -65,8 +66,19 @@ def _actuator_edge(pf: NDArray[np.float64], xf: NDArray[np.float64], base: int, 
     k_ud = pf[L.P_K_UD]
     h = pf[L.P_H]
     qsum = 0.0
-    if b == 0.0 and i == 0.0 and x == 0.0 and v == 0.0 and xi == 0.0 and q == 1.0 and dl == 0.0 \
-            and u == 0.0 and ud == 0.0 and x_on >= 0.0 and q_thr >= 0.0:
+    if (
+        b == 0.0
+        and i == 0.0
+        and x == 0.0
+        and v == 0.0
+        and xi == 0.0
+        and q == 1.0
+        and dl == 0.0
+        and u == 0.0
+        and ud == 0.0
+        and x_on >= 0.0
+        and q_thr >= 0.0
+    ):
         # Valve closed and everything at rest: every update below leaves its state exactly
         # as it is except the line pressure, so only that is computed (bit-identical).
         for _ in range(nsub):
@@ -124,10 +136,10 @@ def _actuator_edge(pf: NDArray[np.float64], xf: NDArray[np.float64], base: int, 
     return qsum
 
 
-@plant_jit
+@plant_jit_inline
 def _draw(table: NDArray[np.float64], word: np.uint64, lane: int) -> float:
     """Normal draw of one 16-bit lane of an output word."""
-    return table[(word >> np.uint64(16 * lane)) & LANE_MASK]
+    return float(table[(word >> np.uint64(16 * lane)) & LANE_MASK])
 
 
 @plant_jit
@@ -244,8 +256,11 @@ def plant_step(
     yfd = xf[L.X_YFD] + dt * ((m - ms) - pf[L.P_W_F_Q] * xf[L.X_YFD] - pf[L.P_W_F2] * xf[L.X_YF])
     yf = xf[L.X_YF] + dt * yfd
     y_out = pf[L.P_G_F] * pf[L.P_W_F_Q] * yfd
-    xbd = xf[L.X_XBD] + dt * (-pf[L.P_ZW_B2] * xf[L.X_XBD] - pf[L.P_W_B2] * xf[L.X_XB]) \
+    xbd = (
+        xf[L.X_XBD]
+        + dt * (-pf[L.P_ZW_B2] * xf[L.X_XBD] - pf[L.P_W_B2] * xf[L.X_XB])
         + pf[L.P_NOISE_B] * _draw(table, w_wake, 2)
+    )
     xb = xf[L.X_XB] + dt * xbd
     drift = xf[L.X_DR] - pf[L.P_K_DR] * xf[L.X_DR] + pf[L.P_NOISE_D] * _draw(table, w_wake, 3)
     bistable = xi[L.I_BISTABLE] != 0
@@ -253,9 +268,12 @@ def plant_step(
     if bistable:
         lateral = 0.0
         if multi:
-            lateral = xf[L.X_EDGES + 2 * L.EDGE_STRIDE + L.E_DEL] - xf[L.X_EDGES + 3 * L.EDGE_STRIDE + L.E_DEL]
-        yw += dt * (pf[L.P_ALPHA_W] * (yw - yw * yw * yw) - pf[L.P_K_W] * lateral) \
-            + pf[L.P_NOISE_W] * _draw(table, w_aux, 0)
+            lateral = (
+                xf[L.X_EDGES + 2 * L.EDGE_STRIDE + L.E_DEL] - xf[L.X_EDGES + 3 * L.EDGE_STRIDE + L.E_DEL]
+            )
+        yw += dt * (pf[L.P_ALPHA_W] * (yw - yw * yw * yw) - pf[L.P_K_W] * lateral) + pf[L.P_NOISE_W] * _draw(
+            table, w_aux, 0
+        )
     a2 = ar * ar + ai * ai
     c_b = pf[L.P_C_B0] * (1.0 + pf[L.P_CA_OVER_A2] * (a2 - pf[L.P_A2_REF]) + pf[L.P_C_F] * y_out * y_out)
     if big_d != 0.0:
@@ -332,18 +350,33 @@ def plant_step(
     yw_term = yw if bistable else 0.0
     if multi:
         for i in range(16):
-            cp = (shapes[L.S_CC, i] * c_b + shapes[L.S_BB, i] * xbn + shapes[L.S_BZ, i] * ar
-                  + shapes[L.S_BY, i] * ai + shapes[L.S_BF, i] * y_out + shapes[L.S_AN, i] * xf[L.X_NOISE + i]
-                  + shapes[L.S_KE0, i] * r0 + shapes[L.S_KE0 + 1, i] * r1
-                  + shapes[L.S_KE0 + 2, i] * r2 + shapes[L.S_KE0 + 3, i] * r3
-                  + shapes[L.S_BW, i] * yw_term)
+            cp = (
+                shapes[L.S_CC, i] * c_b
+                + shapes[L.S_BB, i] * xbn
+                + shapes[L.S_BZ, i] * ar
+                + shapes[L.S_BY, i] * ai
+                + shapes[L.S_BF, i] * y_out
+                + shapes[L.S_AN, i] * xf[L.X_NOISE + i]
+                + shapes[L.S_KE0, i] * r0
+                + shapes[L.S_KE0 + 1, i] * r1
+                + shapes[L.S_KE0 + 2, i] * r2
+                + shapes[L.S_KE0 + 3, i] * r3
+                + shapes[L.S_BW, i] * yw_term
+            )
             xf[row_a + i] = cp
             xf[row_b + i] = cp
     else:
         for i in range(16):
-            cp = (shapes[L.S_CC, i] * c_b + shapes[L.S_BB, i] * xbn + shapes[L.S_BZ, i] * ar
-                  + shapes[L.S_BY, i] * ai + shapes[L.S_BF, i] * y_out + shapes[L.S_AN, i] * xf[L.X_NOISE + i]
-                  + shapes[L.S_KS, i] * r0 + shapes[L.S_BW, i] * yw_term)
+            cp = (
+                shapes[L.S_CC, i] * c_b
+                + shapes[L.S_BB, i] * xbn
+                + shapes[L.S_BZ, i] * ar
+                + shapes[L.S_BY, i] * ai
+                + shapes[L.S_BF, i] * y_out
+                + shapes[L.S_AN, i] * xf[L.X_NOISE + i]
+                + shapes[L.S_KS, i] * r0
+                + shapes[L.S_BW, i] * yw_term
+            )
             xf[row_a + i] = cp
             xf[row_b + i] = cp
 

@@ -202,17 +202,28 @@ def evaluate_pattern(
         raise ValueError(f"window_s = {window_s}; the window needs at least one sample")
     a = new_arrays(cfg, seed, multi)
     acc = np.zeros(N_ACC, dtype=np.float64)
-    run_pattern(a.pf, a.shapes, a.table, a.xf, a.xi, a.rng, array,
-                seconds_to_samples(rest_s, cfg), seconds_to_samples(settle_s, cfg), n_window, acc)
+    run_pattern(
+        a.pf,
+        a.shapes,
+        a.table,
+        a.xf,
+        a.xi,
+        a.rng,
+        array,
+        seconds_to_samples(rest_s, cfg),
+        seconds_to_samples(settle_s, cfg),
+        n_window,
+        acc,
+    )
     ticks = acc[A_TICKS]
     return WindowMeans(
         mean_cp=float(acc[A_SUM_MEAN_CP] / ticks),
-        mean_cp_per_tap=tuple(float(v) for v in acc[A_TAPS:A_TAPS + N_TAPS] / ticks),
+        mean_cp_per_tap=tuple(float(v) for v in acc[A_TAPS : A_TAPS + N_TAPS] / ticks),
         m=float(acc[A_SUM_M] / ticks),
         v3=float(acc[A_SUM_V3] / ticks),
         p0_bar=float(acc[A_SUM_P0] / ticks),
-        duty_cycle=tuple(float(v) for v in acc[A_ON:A_ON + N_EDGES] / ticks),
-        switch_count=tuple(int(v) for v in acc[A_SWITCH:A_SWITCH + N_EDGES]),
+        duty_cycle=tuple(float(v) for v in acc[A_ON : A_ON + N_EDGES] / ticks),
+        switch_count=tuple(int(v) for v in acc[A_SWITCH : A_SWITCH + N_EDGES]),
         window_samples=int(ticks),
         jet_area_ratio=cfg.jet_area_ratio,
     )
@@ -230,6 +241,12 @@ def reference_j(
 ) -> tuple[float, WindowMeans]:
     """The note's reference protocol: 2 s unforced, 10 s forced, J = mean Cp / -C_b0."""
     cfg = config if config is not None else PlantConfig()
-    means = evaluate_pattern(OFF_PATTERN if pattern is None else pattern, seed,
-                             rest_s=unforced_s, settle_s=0.0, window_s=forced_s, config=cfg)
+    means = evaluate_pattern(
+        OFF_PATTERN if pattern is None else pattern,
+        seed,
+        rest_s=unforced_s,
+        settle_s=0.0,
+        window_s=forced_s,
+        config=cfg,
+    )
     return means.mean_cp / -cfg.c_b0, means

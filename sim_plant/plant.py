@@ -41,12 +41,14 @@ class PlantTrace:
 
     def column(self, name: str) -> NDArray[np.float64]:
         """One diagnostic by name (``layout.DIAG_NAMES``)."""
-        return self.diag[:, L.DIAG_NAMES.index(name)]
+        column: NDArray[np.float64] = self.diag[:, L.DIAG_NAMES.index(name)]
+        return column
 
     @property
     def mean_cp(self) -> NDArray[np.float64]:
         """Spatial mean of the recorded Cp per sample."""
-        return self.cp.mean(axis=1)
+        mean: NDArray[np.float64] = self.cp.mean(axis=1)
+        return mean
 
 
 def new_arrays(config: PlantConfig, seed: int, multi_input: bool) -> PlantArrays:
@@ -105,8 +107,9 @@ class Plant:
 
     def step(self, u: ArrayLike = 0) -> NDArray[np.float64]:
         """Advance one sample with command(s) ``u``; return the 16 recorded Cp (a view of ``y``)."""
-        commands = as_commands(np.broadcast_to(np.asarray(u, dtype=np.int64), (N_EDGES,))[None, :],
-                               self.multi_input)
+        commands = as_commands(
+            np.broadcast_to(np.asarray(u, dtype=np.int64), (N_EDGES,))[None, :], self.multi_input
+        )
         self._u[:] = commands[0]
         a = self.arrays
         plant_step(a.pf, a.shapes, a.table, a.xf, a.xi, a.rng, self._u, self.y, self.diag)

@@ -19,7 +19,7 @@ from functools import lru_cache
 import numpy as np
 from numpy.typing import NDArray
 
-from sim_plant._jit import plant_jit
+from sim_plant._jit import plant_jit, plant_jit_inline
 
 NORMAL_TABLE_BITS: int = 16
 NORMAL_TABLE_SIZE: int = 1 << NORMAL_TABLE_BITS
@@ -51,12 +51,29 @@ def seed_word(seed: int) -> int:
 
 def _inverse_normal_cdf(p: NDArray[np.float64]) -> NDArray[np.float64]:
     """Phi^-1(p) for p in (0, 1): Acklam's rational start, then two Newton steps on erfc."""
-    a = (-3.969683028665376e01, 2.209460984245205e02, -2.759285104469687e02,
-         1.383577518672690e02, -3.066479806614716e01, 2.506628277459239e00)
-    b = (-5.447609879822406e01, 1.615858368580409e02, -1.556989798598866e02,
-         6.680131188771972e01, -1.328068155288572e01)
-    c = (-7.784894002430293e-03, -3.223964580411365e-01, -2.400758277161838e00,
-         -2.549732539343734e00, 4.374664141464968e00, 2.938163982698783e00)
+    a = (
+        -3.969683028665376e01,
+        2.209460984245205e02,
+        -2.759285104469687e02,
+        1.383577518672690e02,
+        -3.066479806614716e01,
+        2.506628277459239e00,
+    )
+    b = (
+        -5.447609879822406e01,
+        1.615858368580409e02,
+        -1.556989798598866e02,
+        6.680131188771972e01,
+        -1.328068155288572e01,
+    )
+    c = (
+        -7.784894002430293e-03,
+        -3.223964580411365e-01,
+        -2.400758277161838e00,
+        -2.549732539343734e00,
+        4.374664141464968e00,
+        2.938163982698783e00,
+    )
     d = (7.784695709041462e-03, 3.224671290700398e-01, 2.445134137142996e00, 3.754408661907416e00)
     z = np.empty_like(p)
     low = p < 0.02425
@@ -64,14 +81,19 @@ def _inverse_normal_cdf(p: NDArray[np.float64]) -> NDArray[np.float64]:
     mid = ~(low | high)
     q = np.sqrt(-2 * np.log(p[low]))
     z[low] = (((((c[0] * q + c[1]) * q + c[2]) * q + c[3]) * q + c[4]) * q + c[5]) / (
-        (((d[0] * q + d[1]) * q + d[2]) * q + d[3]) * q + 1)
+        (((d[0] * q + d[1]) * q + d[2]) * q + d[3]) * q + 1
+    )
     q = np.sqrt(-2 * np.log(1 - p[high]))
     z[high] = -(((((c[0] * q + c[1]) * q + c[2]) * q + c[3]) * q + c[4]) * q + c[5]) / (
-        (((d[0] * q + d[1]) * q + d[2]) * q + d[3]) * q + 1)
+        (((d[0] * q + d[1]) * q + d[2]) * q + d[3]) * q + 1
+    )
     q = p[mid] - 0.5
     r = q * q
-    z[mid] = (((((a[0] * r + a[1]) * r + a[2]) * r + a[3]) * r + a[4]) * r + a[5]) * q / (
-        ((((b[0] * r + b[1]) * r + b[2]) * r + b[3]) * r + b[4]) * r + 1)
+    z[mid] = (
+        (((((a[0] * r + a[1]) * r + a[2]) * r + a[3]) * r + a[4]) * r + a[5])
+        * q
+        / (((((b[0] * r + b[1]) * r + b[2]) * r + b[3]) * r + b[4]) * r + 1)
+    )
     erfc = np.vectorize(math.erfc, otypes=[np.float64])
     for _ in range(2):
         cdf = 0.5 * erfc(-z / math.sqrt(2.0))
@@ -95,7 +117,7 @@ def normal_table() -> NDArray[np.float64]:
     return _normal_table_cached()
 
 
-@plant_jit
+@plant_jit_inline
 def xorshift_next(word: np.uint64) -> np.uint64:
     """One xorshift64* step: the new state (the caller multiplies for the output)."""
     word ^= word >> _S12

@@ -123,8 +123,10 @@ class SweepRow:
 
     def label(self) -> str:
         """Human-readable case name."""
-        return (f"St_H {self.st_h:.2f} ({self.frequency_hz:.1f} Hz), duty {100 * self.case.duty:.1f} % "
-                f"({self.case.n_on}/{self.case.period} samples)")
+        return (
+            f"St_H {self.st_h:.2f} ({self.frequency_hz:.1f} Hz), duty {100 * self.case.duty:.1f} % "
+            f"({self.case.n_on}/{self.case.period} samples)"
+        )
 
 
 def _evaluate_case(
@@ -133,25 +135,36 @@ def _evaluate_case(
     js, c_mus, v3s, bases = [], [], [], []
     for seed in settings.seeds:
         if settings.protocol == "reference":
-            means = evaluate_pattern(case.pattern(), seed, rest_s=2.0, settle_s=0.0, window_s=10.0, config=config)
+            means = evaluate_pattern(
+                case.pattern(), seed, rest_s=2.0, settle_s=0.0, window_s=10.0, config=config
+            )
             reference = -config.c_b0
         else:
-            means = evaluate_pattern(case.pattern(), seed, settings.rest_s, settings.settle_s,
-                                     settings.window_s, config=config)
+            means = evaluate_pattern(
+                case.pattern(), seed, settings.rest_s, settings.settle_s, settings.window_s, config=config
+            )
             reference = baselines[seed]
         js.append(means.mean_cp / reference)
         c_mus.append(means.c_mu)
         v3s.append(means.v3)
         bases.append(reference)
-    return SweepRow(case=case, st_h=case.st_h(config), frequency_hz=case.frequency_hz(config.sample_rate_hz),
-                    j=tuple(js), c_mu=tuple(c_mus), v3=tuple(v3s), baseline_mean_cp=tuple(bases))
+    return SweepRow(
+        case=case,
+        st_h=case.st_h(config),
+        frequency_hz=case.frequency_hz(config.sample_rate_hz),
+        j=tuple(js),
+        c_mu=tuple(c_mus),
+        v3=tuple(v3s),
+        baseline_mean_cp=tuple(bases),
+    )
 
 
 def measure_baselines(settings: SweepSettings, config: PlantConfig) -> dict[int, float]:
     """Valves-OFF mean Cp per seed, same timeline, window ``baseline_window_s``."""
     return {
-        seed: evaluate_pattern(OFF_PATTERN, seed, settings.rest_s, settings.settle_s,
-                               settings.baseline_window_s, config=config).mean_cp
+        seed: evaluate_pattern(
+            OFF_PATTERN, seed, settings.rest_s, settings.settle_s, settings.baseline_window_s, config=config
+        ).mean_cp
         for seed in settings.seeds
     }
 
@@ -183,21 +196,40 @@ def best_row(rows: Sequence[SweepRow]) -> SweepRow:
 
 
 CSV_COLUMNS: tuple[str, ...] = (
-    "period_samples", "on_samples", "frequency_hz", "st_h", "duty", "n_seeds", "j_mean", "j_std",
-    "c_mu_mean", "c_mu_std", "drag_coefficient", "actuation_efficiency", "power_saving", "best",
+    "period_samples",
+    "on_samples",
+    "frequency_hz",
+    "st_h",
+    "duty",
+    "n_seeds",
+    "j_mean",
+    "j_std",
+    "c_mu_mean",
+    "c_mu_std",
+    "drag_coefficient",
+    "actuation_efficiency",
+    "power_saving",
+    "best",
 )
 
 
 def _summary(row: SweepRow, config: PlantConfig, best: SweepRow) -> dict[str, object]:
     e = energetics(config, row.j_mean, row.c_mu_mean / config.jet_area_ratio, float(np.mean(row.v3)))
     return {
-        "period_samples": row.case.period, "on_samples": row.case.n_on,
-        "frequency_hz": f"{row.frequency_hz:.4f}", "st_h": f"{row.st_h:.4f}", "duty": f"{row.case.duty:.4f}",
-        "n_seeds": len(row.j), "j_mean": f"{row.j_mean:.5f}", "j_std": f"{row.j_std:.5f}",
-        "c_mu_mean": f"{row.c_mu_mean:.6e}", "c_mu_std": f"{row.c_mu_std:.3e}",
+        "period_samples": row.case.period,
+        "on_samples": row.case.n_on,
+        "frequency_hz": f"{row.frequency_hz:.4f}",
+        "st_h": f"{row.st_h:.4f}",
+        "duty": f"{row.case.duty:.4f}",
+        "n_seeds": len(row.j),
+        "j_mean": f"{row.j_mean:.5f}",
+        "j_std": f"{row.j_std:.5f}",
+        "c_mu_mean": f"{row.c_mu_mean:.6e}",
+        "c_mu_std": f"{row.c_mu_std:.3e}",
         "drag_coefficient": f"{e['drag_coefficient']:.5f}",
         "actuation_efficiency": f"{e.get('actuation_efficiency', float('nan')):.4f}",
-        "power_saving": f"{e['power_saving']:.5f}", "best": int(row is best),
+        "power_saving": f"{e['power_saving']:.5f}",
+        "best": int(row is best),
     }
 
 
@@ -216,11 +248,23 @@ def write_per_seed_csv(rows: Sequence[SweepRow], path: str | Path) -> None:
     """One line per (case, seed): J, C_mu and the baseline mean Cp used."""
     with open(path, "w", newline="") as handle:
         writer = csv.writer(handle)
-        writer.writerow(["period_samples", "on_samples", "st_h", "duty", "seed_index", "j", "c_mu", "baseline_mean_cp"])
+        writer.writerow(
+            ["period_samples", "on_samples", "st_h", "duty", "seed_index", "j", "c_mu", "baseline_mean_cp"]
+        )
         for row in rows:
             for index, (j, c_mu, base) in enumerate(zip(row.j, row.c_mu, row.baseline_mean_cp, strict=True)):
-                writer.writerow([row.case.period, row.case.n_on, f"{row.st_h:.4f}", f"{row.case.duty:.4f}",
-                                 index, f"{j:.6f}", f"{c_mu:.6e}", f"{base:.6f}"])
+                writer.writerow(
+                    [
+                        row.case.period,
+                        row.case.n_on,
+                        f"{row.st_h:.4f}",
+                        f"{row.case.duty:.4f}",
+                        index,
+                        f"{j:.6f}",
+                        f"{c_mu:.6e}",
+                        f"{base:.6f}",
+                    ]
+                )
 
 
 def _parse_duties(text: str | None) -> list[float] | None:
@@ -240,12 +284,17 @@ def build_parser() -> argparse.ArgumentParser:
         prog="lgpc sweep",
         description="Periodic-forcing reference on the simulated plant: J and C_mu per (St_H, duty).",
     )
-    parser.add_argument("--cases", choices=("paper", "all"), default="paper",
-                        help="the paper's 27 cases, or every whole-sample pair in the St_H range")
+    parser.add_argument(
+        "--cases",
+        choices=("paper", "all"),
+        default="paper",
+        help="the paper's 27 cases, or every whole-sample pair in the St_H range",
+    )
     parser.add_argument("--st-min", type=float, default=0.2, help="lowest St_H (--cases all)")
     parser.add_argument("--st-max", type=float, default=10.0, help="highest St_H (--cases all)")
-    parser.add_argument("--duties", default=None,
-                        help="comma-separated duties to keep (--cases all), e.g. 25,30,33.3,40,50")
+    parser.add_argument(
+        "--duties", default=None, help="comma-separated duties to keep (--cases all), e.g. 25,30,33.3,40,50"
+    )
     parser.add_argument("--seeds", type=int, default=4, help="number of seeds (0, 1, ..., n-1)")
     parser.add_argument("--first-seed", type=int, default=0)
     parser.add_argument("--protocol", choices=("timeline", "reference"), default="timeline")
@@ -255,8 +304,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--baseline-window-s", type=float, default=10.0)
     parser.add_argument("--plant-config", type=Path, default=None, help="TOML file with a [plant] table")
     parser.add_argument("--variant", default="default", help="named plant variant")
-    parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                        help="override one plant parameter (repeatable), e.g. --set ps_bar=3.0")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="override one plant parameter (repeatable), e.g. --set ps_bar=3.0",
+    )
     parser.add_argument("--csv", type=Path, default=Path("sweep.csv"))
     parser.add_argument("--per-seed-csv", type=Path, default=None)
     parser.add_argument("--figure", type=Path, default=None, help="PNG of J and C_mu against St_H by duty")
@@ -298,8 +352,12 @@ def run_sweep_cli(args: Sequence[str] | None = None) -> int:
         if ns.seeds < 1:
             raise ValueError(f"--seeds {ns.seeds}: give at least 1")
         settings = SweepSettings(
-            seeds=tuple(range(ns.first_seed, ns.first_seed + ns.seeds)), protocol=ns.protocol,
-            rest_s=ns.rest_s, settle_s=ns.settle_s, window_s=ns.window_s, baseline_window_s=ns.baseline_window_s,
+            seeds=tuple(range(ns.first_seed, ns.first_seed + ns.seeds)),
+            protocol=ns.protocol,
+            rest_s=ns.rest_s,
+            settle_s=ns.settle_s,
+            window_s=ns.window_s,
+            baseline_window_s=ns.baseline_window_s,
         )
         if ns.cases == "paper":
             cases = paper_cases()
@@ -316,9 +374,13 @@ def run_sweep_cli(args: Sequence[str] | None = None) -> int:
         write_per_seed_csv(rows, ns.per_seed_csv)
     best = best_row(rows)
     for row in rows:
-        print(f"{row.label():60s} J = {row.j_mean:.3f} +- {row.j_std:.3f}   C_mu = {1e3 * row.c_mu_mean:.2f}e-3")
-    print(f"best: {best.label()}: J = {best.j_mean:.3f} +- {best.j_std:.3f}, "
-          f"C_mu = {1e3 * best.c_mu_mean:.2f}e-3 ({len(settings.seeds)} seeds, protocol {settings.protocol})")
+        print(
+            f"{row.label():60s} J = {row.j_mean:.3f} +- {row.j_std:.3f}   C_mu = {1e3 * row.c_mu_mean:.2f}e-3"
+        )
+    print(
+        f"best: {best.label()}: J = {best.j_mean:.3f} +- {best.j_std:.3f}, "
+        f"C_mu = {1e3 * best.c_mu_mean:.2f}e-3 ({len(settings.seeds)} seeds, protocol {settings.protocol})"
+    )
     print(f"wrote {ns.csv}")
     if ns.figure is not None:
         from sim_plant.sweep_figure import plot_sweep

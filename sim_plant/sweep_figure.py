@@ -26,6 +26,7 @@ def plot_sweep(rows: Sequence[SweepRow], path: str | Path, title: str | None = N
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.colors import Normalize
 
     groups: dict[int, list[SweepRow]] = defaultdict(list)
     for row in rows:
@@ -50,23 +51,38 @@ def plot_sweep(rows: Sequence[SweepRow], path: str | Path, title: str | None = N
         }
         st = [r.st_h for r in series]
         ax_j.errorbar(st, [r.j_mean for r in series], yerr=[r.j_std for r in series], **style)
-        ax_c.errorbar(st, [1e3 * r.c_mu_mean for r in series], yerr=[1e3 * r.c_mu_std for r in series], **style)
+        ax_c.errorbar(
+            st, [1e3 * r.c_mu_mean for r in series], yerr=[1e3 * r.c_mu_std for r in series], **style
+        )
     best = best_row(rows)
-    ring = {"marker": "o", "markersize": 13, "markerfacecolor": "none", "markeredgecolor": "red",
-            "markeredgewidth": 2, "linestyle": "none", "zorder": 5}
-    ax_j.plot([best.st_h], [best.j_mean], label=f"best: St_H {best.st_h:.2f}, DC {100 * best.case.duty:.0f} %, "
-              f"J = {best.j_mean:.3f}", **ring)
+    ring = {
+        "marker": "o",
+        "markersize": 13,
+        "markerfacecolor": "none",
+        "markeredgecolor": "red",
+        "markeredgewidth": 2,
+        "linestyle": "none",
+        "zorder": 5,
+    }
+    ax_j.plot(
+        [best.st_h],
+        [best.j_mean],
+        label=f"best: St_H {best.st_h:.2f}, DC {100 * best.case.duty:.0f} %, J = {best.j_mean:.3f}",
+        **ring,
+    )
     ax_c.plot([best.st_h], [1e3 * best.c_mu_mean], **ring)
     ax_j.axhline(1.0, color="grey", linestyle=":", linewidth=1)
-    for ax, label, tag in ((ax_j, "J (mean Cp forced / unforced)", "(a)"),
-                           (ax_c, r"$C_\mu$ ($\times 10^{-3}$)", "(b)")):
+    for ax, label, tag in (
+        (ax_j, "J (mean Cp forced / unforced)", "(a)"),
+        (ax_c, r"$C_\mu$ ($\times 10^{-3}$)", "(b)"),
+    ):
         ax.set_xscale("log")
         ax.set_xlabel(r"$St_H = f H / U_\infty$")
         ax.set_ylabel(label)
         ax.grid(True, which="both", alpha=0.3)
         ax.set_title(tag, loc="left")
     if many:
-        scalar = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(min(duties), max(duties)))
+        scalar = plt.cm.ScalarMappable(cmap=cmap, norm=Normalize(min(duties), max(duties)))
         fig.colorbar(scalar, ax=ax_c, label="duty cycle (%)")
     ax_j.legend(fontsize=8, loc="upper right")
     seeds = len(rows[0].j) if rows else 0

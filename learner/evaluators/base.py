@@ -67,6 +67,8 @@ class Completed:
     short_trace: TraceBlob | None = None
     full_trace: TraceBlob | None = None
     source: str = ""
+    companions: tuple[tuple[str, EvaluationResult], ...] = ()
+    """(source, result) made for the same task elsewhere (a baseline measured on every loop)."""
 
 
 class Evaluator(Protocol):
@@ -75,6 +77,10 @@ class Evaluator(Protocol):
     description: str
     durable: bool
     """True when results cannot be made again (a rig): the store syncs every commit to disk."""
+
+    def bind(self, campaign_id: str, inputs: Sequence[str], max_instructions: int) -> None:
+        """Attach to one campaign before its first task (a loop checks its rig can run the laws)."""
+        ...
 
     def submit(self, tasks: Sequence[EvaluationTask]) -> None:
         """Queue tasks; they run in any order, spread over whatever workers or loops exist."""

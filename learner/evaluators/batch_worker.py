@@ -37,9 +37,12 @@ def run_task(task: EvaluationTask) -> Completed:
         assert task.law is not None
         baseline = task.baseline
         evaluation = batch.evaluate_law(
-            task.law, task.seed, task.timeline,
+            task.law,
+            task.seed,
+            task.timeline,
             baseline_mean_cp=None if baseline is None else baseline.mean_cp,
-            plant_config=config, record_trace=record,
+            plant_config=config,
+            record_trace=record,
             baseline_id=None if baseline is None else baseline.baseline_id,
         )
     short: TraceBlob | None = None

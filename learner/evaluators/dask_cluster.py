@@ -6,6 +6,7 @@ worker is lost is rescheduled by Dask, and its result is the same (the seed is i
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Sequence
 from typing import Any
 
@@ -20,9 +21,15 @@ class DaskEvaluator:
 
     durable = False
 
-    def __init__(self, address: str = "local", workers: int | None = None, max_chunk: int = 8) -> None:
+    def __init__(
+        self,
+        address: str = "local",
+        workers: int | None = None,
+        max_chunk: int = 8,
+        connect_timeout_s: float = 30.0,
+    ) -> None:
         try:
-            from distributed import Client, LocalCluster
+            distributed: Any = importlib.import_module("distributed")
         except ImportError:
             raise EvaluatorError(
                 "--dask needs the optional extra: pip install 'lgpc[dask]' (dask and distributed)"
@@ -31,14 +38,17 @@ class DaskEvaluator:
         try:
             if address == "local":
                 n = workers or 2
-                self._cluster = LocalCluster(
-                    n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                self._cluster = distributed.LocalCluster(
+                    n_workers=n,
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=None,
                     silence_logs=40,
                 )
-                self._client = Client(self._cluster, timeout="60s")
+                self._client = distributed.Client(self._cluster, timeout="60s")
                 where = f"local cluster of {n}"
             else:
-                self._client = Client(address, timeout="30s")
+                self._client = distributed.Client(address, timeout=f"{connect_timeout_s}s")
                 where = address
         except (OSError, TimeoutError) as exc:
             if self._cluster is not None:
@@ -51,6 +61,9 @@ class DaskEvaluator:
         self._futures: list[Any] = []
         self._pending = 0
 
+    def bind(self, campaign_id: str, inputs: Sequence[str], max_instructions: int) -> None:
+        """Batch evaluations need nothing of the campaign beyond its tasks."""
+
     def submit(self, tasks: Sequence[EvaluationTask]) -> None:
         """Queue tasks in chunks over the cluster's workers."""
         for chunk in chunked(tasks, self.workers, self._max_chunk):
@@ -59,8 +72,7 @@ class DaskEvaluator:
 
     def collect(self, timeout_s: float) -> list[Completed]:
         """Results of every chunk finished within ``timeout_s``."""
-        from distributed import wait
-
+        wait: Any = importlib.import_module("distributed").wait
         if not self._futures:
             return []
         try:

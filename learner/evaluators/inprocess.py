@@ -20,13 +20,16 @@ class InProcessEvaluator:
         self._batch_size = max(1, batch_size)
         warm_up()
 
+    def bind(self, campaign_id: str, inputs: Sequence[str], max_instructions: int) -> None:
+        """Batch evaluations need nothing of the campaign beyond its tasks."""
+
     def submit(self, tasks: Sequence[EvaluationTask]) -> None:
         """Queue tasks (they run on the next ``collect``)."""
         self._queue.extend(tasks)
 
     def collect(self, timeout_s: float) -> list[Completed]:
         """Run up to ``batch_size`` queued tasks and return their results."""
-        done = []
+        done: list[Completed] = []
         while self._queue and len(done) < self._batch_size:
             done.append(run_task(self._queue.popleft()))
         return done

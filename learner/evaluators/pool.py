@@ -43,7 +43,9 @@ class PoolEvaluator:
         self.workers = workers
         self._max_chunk = max_chunk
         context = multiprocessing.get_context("spawn")
-        self._executor = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_initialise_worker)
+        self._executor = ProcessPoolExecutor(
+            max_workers=workers, mp_context=context, initializer=_initialise_worker
+        )
         warmups = [self._executor.submit(os.getpid) for _ in range(workers)]
         try:
             for future in warmups:
@@ -52,6 +54,9 @@ class PoolEvaluator:
             raise EvaluatorError(f"the worker processes failed to start: {exc}") from None
         self._futures: set[Future[list[Completed]]] = set()
         self._pending = 0
+
+    def bind(self, campaign_id: str, inputs: Sequence[str], max_instructions: int) -> None:
+        """Batch evaluations need nothing of the campaign beyond its tasks."""
 
     def submit(self, tasks: Sequence[EvaluationTask]) -> None:
         """Queue tasks in chunks over the workers."""

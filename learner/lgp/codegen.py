@@ -51,7 +51,13 @@ def compile_dag(dag: Dag, n_inputs: int, n_outputs: int, operators: list[str]) -
             for tight_zero in (True, False):
                 try:
                     return _compile(
-                        dag, n_inputs, n_outputs, opcode, copy_operator, order, reverse_outputs,
+                        dag,
+                        n_inputs,
+                        n_outputs,
+                        opcode,
+                        copy_operator,
+                        order,
+                        reverse_outputs,
                         tight_zero,
                     )
                 except _OutOfRegistersError as exc:
@@ -157,9 +163,7 @@ def _compile(
     for index, step in enumerate(steps):
         if step.output >= 0:
             if copy_operator is None:
-                raise ValueError(
-                    "copying a value into an output needs '+' or '-' among the law's operators"
-                )
+                raise ValueError("copying a value into an output needs '+' or '-' among the law's operators")
             occupied[first_output + step.output].append((-1, end))
             zero_until[step.output] = index
 
@@ -169,7 +173,11 @@ def _compile(
     zero_node = dag.find(ZERO_KEY)
     if zero_node is not None and zero_node in last_use:
         register[zero_node] = _zero_register(
-            last_use[zero_node], zero_until, occupied, first_output, set(root_of.values()),
+            last_use[zero_node],
+            zero_until,
+            occupied,
+            first_output,
+            set(root_of.values()),
             tight_zero,
         )
 
@@ -187,8 +195,7 @@ def _compile(
         else:
             live = sum(1 for r in range(n_writable) if occupied[r])
             raise _OutOfRegistersError(
-                f"{live} of the {n_writable} input and output registers are busy when a value "
-                "needs one"
+                f"{live} of the {n_writable} input and output registers are busy when a value needs one"
             )
 
     instructions: list[Instruction] = []

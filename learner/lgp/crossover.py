@@ -8,9 +8,7 @@ from learner.lgp.shape import LawShape
 from protocol.law import LawSpec
 
 
-def segment_lengths(
-    rng: np.random.Generator, n_a: int, n_b: int, low: int, high: int
-) -> tuple[int, int]:
+def segment_lengths(rng: np.random.Generator, n_a: int, n_b: int, low: int, high: int) -> tuple[int, int]:
     """Segment lengths (l_a, l_b), each >= 1, such that both children stay in [low, high].
 
     Children have n_a - l_a + l_b and n_b - l_b + l_a instructions, so the length change
@@ -25,9 +23,7 @@ def segment_lengths(
     return l_a, l_b
 
 
-def crossover(
-    rng: np.random.Generator, a: LawSpec, b: LawSpec, shape: LawShape
-) -> tuple[LawSpec, LawSpec]:
+def crossover(rng: np.random.Generator, a: LawSpec, b: LawSpec, shape: LawShape) -> tuple[LawSpec, LawSpec]:
     """Exchange a random segment of ``a`` with a random segment of ``b``; two children.
 
     Both parents must be of ``shape`` and within its length bounds (``fit_to_shape``);
@@ -36,9 +32,7 @@ def crossover(
     shape.check_law(a, lengths=True)
     shape.check_law(b, lengths=True)
     rows_a, rows_b = a.instructions, b.instructions
-    l_a, l_b = segment_lengths(
-        rng, len(rows_a), len(rows_b), shape.min_instructions, shape.max_instructions
-    )
+    l_a, l_b = segment_lengths(rng, len(rows_a), len(rows_b), shape.min_instructions, shape.max_instructions)
     i_a = int(rng.integers(0, len(rows_a) - l_a + 1))
     i_b = int(rng.integers(0, len(rows_b) - l_b + 1))
     child_a = rows_a[:i_a] + rows_b[i_b : i_b + l_b] + rows_a[i_a + l_a :]

@@ -68,6 +68,27 @@ class Dag:
         sizes = self.tree_sizes()
         return sum(sizes[r] for r in self.roots)
 
+    def post_order(self) -> list[int]:
+        """Reachable nodes, children before parents, outputs in order, operands left to right.
+
+        Depends only on the graph's structure, not on node ids, so equal laws render equally.
+        """
+        order: list[int] = []
+        seen: set[int] = set()
+        for root in self.roots:
+            stack: list[tuple[int, bool]] = [(root, False)]
+            while stack:
+                node, expanded = stack.pop()
+                if expanded:
+                    order.append(node)
+                    continue
+                if node in seen:
+                    continue
+                seen.add(node)
+                stack.append((node, True))
+                stack.extend((child, False) for child in reversed(self.children(node)))
+        return order
+
     def use_counts(self) -> list[int]:
         """References to each node from reachable parents and from the outputs."""
         uses = [0] * len(self.keys)

@@ -109,14 +109,13 @@ def _join_outputs(outputs: list[str], temporaries: list[str]) -> str:
 
 
 def _render(dag: Dag, law: LawSpec, number: NumberFormat, zero: str, max_inline_nodes: int) -> str:
+    dag = _peel_copies(dag)
     uses = dag.use_counts()
     inline = dag.inline_size() <= max_inline_nodes
     inputs = [parse_input(name).name for name in law.inputs]
     texts: dict[int, tuple[str, int]] = {}
     temporaries: list[str] = []
-    for node in range(len(dag.keys)):
-        if uses[node] == 0:
-            continue
+    for node in dag.post_order():
         kind = dag.kind(node)
         if kind == "input":
             texts[node] = (inputs[dag.index(node)], ATOM)
@@ -144,21 +143,35 @@ def _render(dag: Dag, law: LawSpec, number: NumberFormat, zero: str, max_inline_
             temporaries.append(f"{temporary} = {text}")
             text, precedence = temporary, ATOM
         texts[node] = (text, precedence)
-    outputs = [texts[_command_root(dag, r, uses)][0] for r in dag.roots]
-    return _join_outputs([f"H({text})" for text in outputs], temporaries)
+    return _join_outputs([f"H({texts[r][0]})" for r in dag.roots], temporaries)
 
 
-def _command_root(dag: Dag, root: int, uses: list[int]) -> int:
-    """``v`` for an output computed only as ``v + 0.0`` or ``v - 0.0`` (a copy), else the root.
+def _peel_copies(dag: Dag) -> Dag:
+    """The same graph with each output's copies ``v + 0.0`` / ``v - 0.0`` peeled off.
 
-    H(v + 0.0) and H(v) agree for every v (only -0.0 turns into +0.0), so dropping the copy
-    keeps the commands exact; it is done only where no other expression reads the sum.
+    H(v + 0.0) and H(v) agree for every v (only -0.0 turns into +0.0), so peeling keeps the
+    commands exact. A sum is peeled only if no remaining operator reads it (repeated until
+    nothing changes), so the round trip through ``law_from_expression``, which writes such
+    copies, renders the same text again.
     """
-    if dag.kind(root) == "op" and uses[root] == 1 and dag.operator(root) in "+-":
-        value, other = dag.children(root)
-        if dag.kind(other) == "zero":
-            return value
-    return root
+    peeled = Dag(keys=dag.keys, roots=list(dag.roots), _index=dag._index)
+    while True:
+        uses = peeled.use_counts()
+        parent_uses = [u - peeled.roots.count(node) for node, u in enumerate(uses)]
+        roots = []
+        for root in peeled.roots:
+            node, allowed = root, 0
+            while (
+                dag.kind(node) == "op" and dag.operator(node) in ("+", "-") and parent_uses[node] == allowed
+            ):
+                value, other = dag.children(node)
+                if dag.kind(other) != "zero" or value == other:
+                    break
+                node, allowed = value, 1
+            roots.append(node)
+        if roots == peeled.roots:
+            return peeled
+        peeled.roots = roots
 
 
 def _sympy_nodes(dag: Dag, law: LawSpec) -> dict[int, Any]:
@@ -215,9 +228,7 @@ def _log10_function() -> Any:
         arg = self.args[0].evalf(prec)
         return _log10_number(float(arg)) if arg.is_Number else self
 
-    return type(
-        "log10", (sp.Function,), {"eval": classmethod(eval_log10), "_eval_evalf": evalf_log10}
-    )
+    return type("log10", (sp.Function,), {"eval": classmethod(eval_log10), "_eval_evalf": evalf_log10})
 
 
 def _log10_number(value: float) -> Any:

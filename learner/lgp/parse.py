@@ -168,7 +168,8 @@ def _output_index(target: str | None, n_outputs: int, statement: Statement, text
     if target is None:
         if n_outputs != 1:
             raise _error(
-                text, statement.position,
+                text,
+                statement.position,
                 "a 4-output law names each output: b1 = H(...); b2 = H(...); b3 = ...; b4 = ...",
             )
         return 0
@@ -251,7 +252,8 @@ class _Parser:
             self.expect(")", "')' closing H(")
             if self.peek().text not in (";", ""):
                 raise _error(
-                    self.text, self.peek().position,
+                    self.text,
+                    self.peek().position,
                     "H(...) must enclose the whole output; found more after it",
                 )
             return Statement(target, expr, True, start.position)
@@ -291,7 +293,8 @@ class _Parser:
                     raise _error(self.text, token.position, "H(...) may only enclose a whole output")
                 if token.text not in FUNCTIONS:
                     raise _error(
-                        self.text, token.position,
+                        self.text,
+                        token.position,
                         f"unknown function {token.text!r}; use one of {', '.join(FUNCTIONS)}",
                     )
                 self.take()
@@ -346,7 +349,8 @@ class _Resolver:
             return self.zero()
         if bits not in self.table:
             raise _error(
-                self.text, node.position,
+                self.text,
+                node.position,
                 f"literal {node.value!r} is not in the campaign's constant table; add it first "
                 "(campaign_constants(..., extra_literals=literals_in_expression(text)))",
             )
@@ -361,13 +365,15 @@ class _Resolver:
             canonical = parse_input(node.text).name
         except ValueError:
             raise _error(
-                self.text, node.position,
+                self.text,
+                node.position,
                 f"unknown name {node.text!r}: not a sub-expression defined before it, nor an "
                 f"input ({INPUT_SYNTAX_HELP})",
             ) from None
         if canonical not in self.inputs:
             raise _error(
-                self.text, node.position,
+                self.text,
+                node.position,
                 f"input {canonical} is not among the law's inputs {self.input_names}; add it to inputs",
             )
         return self.dag.add(("input", self.inputs[canonical]))

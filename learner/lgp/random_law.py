@@ -10,9 +10,7 @@ from protocol.law import LawSpec
 
 def random_instructions(rng: np.random.Generator, shape: LawShape, n: int) -> list[tuple[int, int, int, int]]:
     """``n`` uniform rows: operands any register, any operator, destination an input or output."""
-    high = np.array(
-        [shape.n_registers, shape.n_registers, len(shape.operators), shape.n_destinations]
-    )
+    high = np.array([shape.n_registers, shape.n_registers, len(shape.operators), shape.n_destinations])
     rows = rng.integers(0, high, size=(n, 4))
     return [(a, b, c, d) for a, b, c, d in rows.tolist()]
 

@@ -97,7 +97,7 @@ class LawShape:
         return lengths, weights / weights.sum()
 
     def law(self, instructions: Sequence[Instruction]) -> LawSpec:
-        """A validated law of this shape with the given instruction rows."""
+        """A validated law of this shape with the given rows (length bounds not enforced here)."""
         return LawSpec.model_validate(
             {
                 "instructions": list(instructions),
@@ -105,8 +105,7 @@ class LawShape:
                 "constants": list(self.constants),
                 "inputs": list(self.inputs),
                 "n_outputs": self.n_outputs,
-            },
-            context={"max_instructions": max(self.max_instructions, len(instructions))},
+            }
         )
 
     def check_law(self, law: LawSpec, *, lengths: bool = False) -> None:
@@ -122,7 +121,8 @@ class LawShape:
             mismatches.append(f"constants {law.constants} != {list(self.constants)}")
         if mismatches:
             raise ValueError(
-                "law does not match the campaign's shape: " + "; ".join(mismatches)
+                "law does not match the campaign's shape: "
+                + "; ".join(mismatches)
                 + "; build it with this shape (LawShape.law, law_from_expression with the campaign's "
                 "constant table)"
             )

@@ -73,7 +73,8 @@ def test___random_law_and_inputs___kernel_commands_equal_reference(
         ),
         dtype=np.float64,
     )
-    expected = ref_commands(spec, values)
+    # The calibration scale*v + bias turns -0.0 into +0.0 (Cp has no signed zero); so does + 0.0.
+    expected = ref_commands(spec, values + 0.0)
     np.testing.assert_array_equal(run_kernel(spec, values), expected)
 
 

@@ -25,7 +25,17 @@ class RefPlant:
         self.multi = multi
         ne = 4 if multi else 1
         self.edges = [
-            {"i": 0.0, "x": 0.0, "pl": c.ps_bar, "V": 0.0, "xi": 0.0, "q": 1.0, "delta": 0.0, "u": 0.0, "ud": 0.0}
+            {
+                "i": 0.0,
+                "x": 0.0,
+                "pl": c.ps_bar,
+                "V": 0.0,
+                "xi": 0.0,
+                "q": 1.0,
+                "delta": 0.0,
+                "u": 0.0,
+                "ud": 0.0,
+            }
             for _ in range(ne)
         ]
         self.valve_line = [[0] * ne for _ in range(c.valve_delay_samples)]
@@ -50,7 +60,9 @@ class RefPlant:
         self.phi_f = c.phi_f_base + c.phi_f_amp * np.exp(-((z / c.phi_f_width) ** 2))
         self.phi_w = y / c.phi_w_scale
         WH = c.width_m / c.height_m
-        dist = np.stack([1 - z, z, c.width_m / (2 * c.height_m) - y * WH, c.width_m / (2 * c.height_m) + y * WH], 1)
+        dist = np.stack(
+            [1 - z, z, c.width_m / (2 * c.height_m) - y * WH, c.width_m / (2 * c.height_m) + y * WH], 1
+        )
         self.Wr = np.exp(-dist / c.lambda_r) * np.array(c.wr_edge_gains)
         level = c.an_base + c.an_amp * np.exp(-((z / c.an_width) ** 2)) * (1 - c.an_y * (2 * y) ** 2)
         self.an = level * np.array(c.noise_tap_factors)
@@ -110,23 +122,38 @@ class RefPlant:
         A2 = self.ar**2 + self.ai**2
         sA = c.sigma_a - c.g_mf * D - c.l_a * A2
         y = self.yout
-        ar = self.ar + dt * (sA * self.ar - w_s * self.ai + c.k_p * y * self.ar) + math.sqrt(2 * c.d_a * dt) * g[0]
-        ai = self.ai + dt * (sA * self.ai + w_s * self.ar - c.k_p * y * self.ai) + math.sqrt(2 * c.d_a * dt) * g[1]
+        ar = (
+            self.ar
+            + dt * (sA * self.ar - w_s * self.ai + c.k_p * y * self.ar)
+            + math.sqrt(2 * c.d_a * dt) * g[0]
+        )
+        ai = (
+            self.ai
+            + dt * (sA * self.ai + w_s * self.ar - c.k_p * y * self.ai)
+            + math.sqrt(2 * c.d_a * dt) * g[1]
+        )
         self.ar, self.ai = ar, ai
         self.Ms += (dt / c.tau_ms_s) * (M - self.Ms)
         self.yfd += dt * ((M - self.Ms) - (w_f / c.q_f) * self.yfd - w_f**2 * self.yf)
         self.yf += dt * self.yfd
         self.yout = c.g_f * (w_f / c.q_f) * self.yfd
-        self.xbd += dt * (-2 * c.zeta_b * w_b * self.xbd - w_b**2 * self.xb) \
+        self.xbd += (
+            dt * (-2 * c.zeta_b * w_b * self.xbd - w_b**2 * self.xb)
             + c.sigma_b * math.sqrt(4 * c.zeta_b * w_b**3 * dt) * g[2]
+        )
         self.xb += dt * self.xbd
         self.d += -(dt / c.tau_dr_s) * self.d + c.sigma_d * math.sqrt(2 * dt / c.tau_dr_s) * g[3]
         if c.bistable:
             lateral = self.edges[2]["delta"] - self.edges[3]["delta"] if ne == 4 else 0.0
-            self.yw += dt * (c.alpha_w * (self.yw - self.yw**3) - c.k_w * lateral) + math.sqrt(2 * c.d_w * dt) * g[4]
+            self.yw += (
+                dt * (c.alpha_w * (self.yw - self.yw**3) - c.k_w * lateral) + math.sqrt(2 * c.d_w * dt) * g[4]
+            )
         A2 = self.ar**2 + self.ai**2
-        Cb = c.c_b0 * (1 + c.c_a * (A2 - c.a2_ref) / c.a2_ref + c.c_f * self.yout**2) \
-            - c.c_bt * math.sqrt(1 - math.exp(-((D / c.d_sat) ** 2))) + self.d
+        Cb = (
+            c.c_b0 * (1 + c.c_a * (A2 - c.a2_ref) / c.a2_ref + c.c_f * self.yout**2)
+            - c.c_bt * math.sqrt(-math.expm1(-((D / c.d_sat) ** 2)))
+            + self.d
+        )  # 1 - exp(-x), accurately
         if c.bistable:
             Cb += c.c_b0 * c.c_w * (self.yw**2 - c.y2_ref)
         r_now = [s["u"] - s["delta"] for s in self.edges]
@@ -141,12 +168,17 @@ class RefPlant:
         cp = np.zeros(16)
         for i in range(16):
             self.n[i] = alpha * self.n[i] + math.sqrt(1 - alpha**2) * (
-                math.sqrt(c.rho_n) * g[5] + math.sqrt(1 - c.rho_n) * g[8 + i])
-            cp[i] = (self.cmap[i] * Cb / c.c_b0 + c.a_b * self.phi_b[i] * self.xbd / w_b
-                     + c.a_z * self.phi_z[i] * self.ar + c.a_y * self.phi_y[i] * self.ai
-                     + c.a_f * self.phi_f[i] * self.yout
-                     + c.a_fr * (c.g_r * r0 + sum(self.Wr[i, e] * r_full[e] for e in range(4)))
-                     + c.a_n * self.an[i] * self.n[i])
+                math.sqrt(c.rho_n) * g[5] + math.sqrt(1 - c.rho_n) * g[8 + i]
+            )
+            cp[i] = (
+                self.cmap[i] * Cb / c.c_b0
+                + c.a_b * self.phi_b[i] * self.xbd / w_b
+                + c.a_z * self.phi_z[i] * self.ar
+                + c.a_y * self.phi_y[i] * self.ai
+                + c.a_f * self.phi_f[i] * self.yout
+                + c.a_fr * (c.g_r * r0 + sum(self.Wr[i, e] * r_full[e] for e in range(4)))
+                + c.a_n * self.an[i] * self.n[i]
+            )
             if c.bistable:
                 cp[i] += c.a_w * self.yw * self.phi_w[i]
         self.hist.insert(0, list(cp))

@@ -1,0 +1,72 @@
+"""Presets of the paper's figure "Synthesis": inputs, outputs and instruction bounds of each class."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from learner.periodic import periodic_grid, reachable_cases
+from learner.presets import canonical_name, preset_config
+from learner.lgp import law_from_expression, literals_in_expression
+from learner.preeval import CommandRunner
+from rt_loop.compile import compile_law
+
+H = [f"h{j}" for j in range(1, 10)]
+S = [f"s'{i}" for i in range(1, 13)]
+SISO = ["shat4_1", "shat4_2", "shat4_3", "shat4_4", "shat4_5", "sbar4", "s'4"]
+
+
+def periodic_law_commands(expression: str, samples: int) -> np.ndarray:
+    """Valve commands of a harmonic law over ``samples`` ticks from k = 0."""
+    law = law_from_expression(expression, H, 1, literals_in_expression(expression))
+    runner = CommandRunner()
+    return runner.commands(compile_law(law), runner.zeros(samples))
+
+
+@pytest.mark.parametrize(
+    ("name", "inputs", "outputs", "bounds", "seeded"),
+    [
+        ("SIMFF", H, 1, (5, 30), 0),
+        ("SIMO", S, 1, (20, 50), 0),
+        ("SISO", SISO, 1, (5, 30), 0),
+        ("generalized", S + H, 1, (20, 50), 0),
+        ("MIMFF", H, 4, (5, 30), 1),
+        ("MIMO", S, 4, (20, 50), 1),
+        ("MISO", SISO, 4, (5, 30), 1),
+    ],
+)
+def test___preset___has_the_class_inputs_outputs_and_bounds(
+    name: str, inputs: list[str], outputs: int, bounds: tuple[int, int], seeded: int
+) -> None:
+    config = preset_config(name)
+    assert config.laws.inputs == inputs
+    assert config.laws.n_outputs == outputs
+    assert (config.laws.min_instructions, config.laws.max_instructions) == bounds
+    assert len(config.seeding.expressions) == seeded
+
+
+def test___names___are_case_insensitive() -> None:
+    assert canonical_name("simff") == "SIMFF"
+    assert canonical_name("Generalized") == "generalized"
+
+
+def test___sipf___is_one_generation_of_the_periodic_grid() -> None:
+    config = preset_config("SIPF")
+    assert config.seeding.periodic_grid == "paper"
+    assert config.stopping.generations == 1
+    assert config.evolution.population == len(periodic_grid("paper"))
+
+
+@pytest.mark.parametrize("period", [200, 100, 40, 20, 10, 8, 6, 5, 4])
+def test___every_reachable_case___gives_its_duty_through_the_kernel(period: int) -> None:
+    for case in reachable_cases(period):
+        u = periodic_law_commands(case.expression, 6 * period)
+        steady = u[2 * period : 3 * period, 0]
+        assert int(steady.sum()) == case.on_samples
+        assert np.array_equal(u[2 * period : 3 * period, 0], u[3 * period : 4 * period, 0])
+
+
+def test___paper_grid___holds_the_optimum_st_6_6_at_33_percent() -> None:
+    cases = {(c.period, c.on_samples) for c in periodic_grid("paper")}
+    assert (6, 2) in cases and (5, 2) in cases
+    assert all(2 <= n <= p - 2 for p, n in cases)

@@ -1,0 +1,80 @@
+"""The daemon on the simulated plant: what reaches the DAQ's lines (guard, NaN hold), J of forcing."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from numpy.typing import NDArray
+
+from hw_drivers.sim_daq import SimulatedDaq
+from protocol.law import LawSpec
+from rt_loop.states import LoopState
+from tests.unit.rt_loop.daemon_fakes import RIG, evaluate, hello_and_baseline, make_daemon
+
+
+class SpyDaq(SimulatedDaq):
+    """The simulated DAQ, remembering every line state written to it with the loop's state."""
+
+    def __init__(self) -> None:
+        super().__init__(RIG, seed=3)
+        self.lines: list[tuple[int, ...]] = []
+        self.states: list[str] = []
+        self.state_of = lambda: "?"
+
+    def write(self, lines: NDArray[np.uint8]) -> None:
+        super().write(lines)
+        self.lines.append(tuple(int(v) for v in self.latched_lines))
+        self.states.append(self.state_of())
+
+
+def _window_lines(daq: SpyDaq) -> NDArray[np.int64]:
+    return np.array([lines for lines, s in zip(daq.lines, daq.states, strict=True) if s == "EVALUATING"])
+
+
+def _run_lengths(column: NDArray[np.int64]) -> list[int]:
+    edges = np.flatnonzero(np.diff(column)) + 1
+    bounds = np.concatenate([[0], edges, [len(column)]])
+    return list(np.diff(bounds)[1:-1])
+
+
+@pytest.fixture
+def spy(tmp_path: Path) -> tuple[SpyDaq, object]:
+    daq = SpyDaq()
+    daemon = make_daemon(tmp_path, daq, window_s=0.3, min_baseline_window_s=0.3)
+    daq.state_of = lambda: daemon.state.value
+    hello_and_baseline(daemon, window_s=0.3)
+    return daq, daemon
+
+
+def test___division_by_zero___holds_the_lines_through_nan(spy: tuple[SpyDaq, object]) -> None:
+    daq, daemon = spy
+    # out = (h7 / h7) h7: h7 where h7 != 0, NaN (0/0) where h7 = 0, which holds the previous request
+    law = LawSpec(instructions=[(0, 0, 3, 1), (1, 0, 2, 1)], inputs=["h7"])
+    result = evaluate(daemon, law).result  # type: ignore[arg-type]
+    assert result.nan_holds == pytest.approx(result.window_samples / 3, abs=1)
+    assert result.duty_cycle == [pytest.approx(0.5, abs=0.01)] * 4
+    column = _window_lines(daq)[:, 0]
+    assert set(_run_lengths(column)) == {3}
+
+
+def test___guard___keeps_every_line_state_two_samples_at_the_daq(spy: tuple[SpyDaq, object]) -> None:
+    daq, daemon = spy
+    law = LawSpec(instructions=[(0, 0, 0, 1)], inputs=["h9"])  # ON for one sample in four
+    result = evaluate(daemon, law).result  # type: ignore[arg-type]
+    assert result.guard_deferrals == pytest.approx(result.window_samples / 4, abs=1)
+    lines = _window_lines(daq)
+    for edge in range(4):
+        assert min(_run_lengths(lines[:, edge])) >= 2
+    assert result.duty_cycle[0] == pytest.approx(0.5, abs=0.01)
+
+
+def test___periodic_forcing_on_the_plant___lowers_j(spy: tuple[SpyDaq, object]) -> None:
+    daq, daemon = spy
+    law = LawSpec(instructions=[(0, 0, 0, 1)], inputs=["h7"])
+    result = evaluate(daemon, law).result  # type: ignore[arg-type]
+    assert result.valid and result.j is not None and result.j < 0.9
+    assert result.diagnostics["c_mu"] > 0
+    assert daemon.state is LoopState.IDLE  # type: ignore[attr-defined]
+    assert daq.lines[-1] == (0, 0, 0, 0)
