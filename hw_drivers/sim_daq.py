@@ -27,8 +27,8 @@ from numpy.typing import NDArray
 from hw_drivers.base import DaqReadError, DaqWriteError
 from protocol.constants import N_SENSORS, N_VALVE_LINES
 from protocol.rig import RigConfig
+from sim_plant import keep_alive, plant_jit
 from sim_plant import layout as PL
-from sim_plant import plant_jit
 from sim_plant.config import PlantConfig
 from sim_plant.model import plant_step
 from sim_plant.plant import PlantArrays, new_arrays
@@ -64,6 +64,7 @@ def simulated_read(
         if j < 16:
             value += conversion[C_GAIN, j] * cp[j]
         volts[j] = value
+    keep_alive(pf, shapes, table, xf, xi, rng, latch, cp, diag, conversion, volts)
 
 
 @dataclass(frozen=True)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import shlex
+import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -85,11 +86,10 @@ def build_parser() -> argparse.ArgumentParser:
     status.add_argument("campaign", metavar="CAMPAIGN")
     status.add_argument("--top", type=int, default=5)
 
-    sweep = sub.add_parser(
-        "sweep", help="the periodic-forcing reference (SIPF) on the simulated plant", add_help=False
+    sub.add_parser(
+        "sweep", help="the periodic-forcing reference (SIPF) on the simulated plant (lgpc sweep --help)",
+        add_help=False,
     )
-    sweep.add_argument("sweep_args", nargs=argparse.REMAINDER)
-
     sub.add_parser("loop", help="the 2 kHz loop process (see lgpc loop --help)", add_help=False)
     sub.add_parser("valves-off", help="drive every valve line OFF through the DAQ", add_help=False)
     return parser
@@ -116,13 +116,21 @@ def _store_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-render", action="store_true", help="leave expressions to export/report")
 
 
+def _interrupt(signum: int, frame: object) -> None:
+    """SIGTERM ends a campaign like Ctrl-C: stores closed, loops told ``bye``; resumable."""
+    raise KeyboardInterrupt
+
+
 def run(argv: Sequence[str]) -> int:
     """Parse and dispatch; a LearnerError becomes one clear message and exit status 2."""
+    if argv and argv[0] == "sweep":
+        return _sweep(list(argv[1:]))
     parser = build_parser()
     args = parser.parse_args(list(argv))
     from learner.logs import configure_logging
 
     configure_logging(args.log_level, True if args.log_json else None)
+    previous = signal.signal(signal.SIGTERM, _interrupt)
     handlers = {
         "campaign": _campaign,
         "learn": _learn,
@@ -131,7 +139,6 @@ def run(argv: Sequence[str]) -> int:
         "export": _export,
         "report": _report,
         "status": _status,
-        "sweep": _sweep,
     }
     try:
         return int(handlers[args.command](args, list(argv)))
@@ -139,11 +146,10 @@ def run(argv: Sequence[str]) -> int:
         print(f"lgpc {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(
-            f"lgpc {args.command}: interrupted; run the same command again to resume",
-            file=sys.stderr,
-        )
+        print(f"lgpc {args.command}: interrupted; run the same command again to resume", file=sys.stderr)
         return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 # ----- campaigns ----------------------------------------------------------------------------
@@ -357,11 +363,11 @@ def _status(args: argparse.Namespace, argv: list[str]) -> int:
     return 0
 
 
-def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
+def _sweep(argv: list[str]) -> int:
+    """``lgpc sweep ...``: handed to sim_plant.sweep with its own options (``lgpc sweep --help``)."""
     try:
-        from sim_plant.sweep import run_sweep_cli
-    except ImportError as exc:
-        raise LearnerError(
-            f"the periodic-forcing sweep is not available in this installation ({exc})"
-        ) from None
-    return int(run_sweep_cli(list(args.sweep_args)) or 0)
+        run_sweep_cli: Any = importlib.import_module("sim_plant.sweep").run_sweep_cli
+    except (ImportError, AttributeError) as exc:
+        print(f"lgpc sweep: error: the periodic-forcing sweep is not available ({exc})", file=sys.stderr)
+        return 2
+    return int(run_sweep_cli(argv) or 0)

@@ -207,12 +207,9 @@ class Campaign:
     def run(self) -> CampaignResult:
         """Run generations until a stopping criterion holds; return the final best law."""
         self._open()
+        campaign_id = self.store.meta()["campaign_id"]
+        self.evaluator.bind(campaign_id, self.config.laws.inputs, self.config.laws.max_instructions)
         self.store.begin_run(self.command, self.evaluator.description)
-        self.evaluator.bind(
-            self.store.meta()["campaign_id"],
-            self.config.laws.inputs,
-            self.config.laws.max_instructions,
-        )
         sources = seed_sources(self.config)
         literals = [value for source in sources for value in source.literals]
         self.shape = self._shape(literals)

@@ -20,7 +20,7 @@ from protocol.constants import N_SENSORS, N_VALVE_LINES
 from protocol.inputs import InputKind, parse_input
 from rt_loop.compile import CompiledLaw
 from rt_loop.features import harmonic_periods
-from rt_loop.kernel import KernelState, new_state, run_block
+from rt_loop.kernel import KernelState, new_state, run_block, warm_up
 
 _PERIODS = [int(p) for p in harmonic_periods()]
 EQUIVALENCE_SAMPLES = 2 * reduce(math.lcm, _PERIODS, 1)
@@ -41,9 +41,13 @@ class PreEvaluation:
 
 
 class CommandRunner:
-    """Runs compiled laws through the kernel from a fresh state, reusing one state buffer."""
+    """Runs compiled laws through the kernel from a fresh state, reusing one state buffer.
+
+    Creating one loads the kernel (numba cache) at once, so that no generation pays for it.
+    """
 
     def __init__(self) -> None:
+        warm_up()
         self._template = new_state()
         self._state = KernelState(f=self._template.f.copy(), i=self._template.i.copy())
         self._zeros = np.zeros((0, N_SENSORS), dtype=np.float64)

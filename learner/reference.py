@@ -67,3 +67,70 @@ def law_on_seeds(law: LawSpec, timeline: Timeline, seeds: Sequence[int]) -> list
         )
         for seed in seeds
     ]
+
+
+FRESH_SEEDS: tuple[int, ...] = tuple(range(900_000, 900_008))
+"""Plant seeds of the quality check's re-evaluations (never used by a campaign seed below 10^5)."""
+
+
+@dataclass(frozen=True)
+class QualityRow:
+    """One campaign of the quality check: its best law and that law's J on the fresh seeds."""
+
+    campaign_seed: int
+    best_cost: float
+    fresh_mean_j: float
+    margin: float
+    law: LawSpec
+
+
+@dataclass(frozen=True)
+class QualityReport:
+    """The reference and every campaign of the quality check."""
+
+    reference: Reference
+    j_star_fresh: list[float]
+    rows: list[QualityRow]
+
+    @property
+    def passed(self) -> int:
+        """Campaigns whose best law is within 0.01 of J* on the fresh seeds."""
+        return sum(row.margin <= 0.01 for row in self.rows)
+
+
+def quality_check(
+    preset: str = "SIMFF",
+    campaign_seeds: Sequence[int] = (1, 2, 3, 4, 5),
+    fresh_seeds: Sequence[int] = FRESH_SEEDS,
+    sweep_seeds: Sequence[int] = (800_000, 800_001, 800_002),
+    folder: str | None = None,
+) -> QualityReport:
+    """Run the preset (no seeding, in-process) per campaign seed; compare its best law with J*."""
+    import tempfile
+    from pathlib import Path
+
+    import numpy as np
+
+    from learner.engine import Campaign
+    from learner.evaluators.inprocess import InProcessEvaluator
+    from learner.presets import preset_config
+    from learner.store import CampaignStore
+
+    config = preset_config(preset)
+    timeline = Timeline(config.timeline.settle_s, config.timeline.window_s, config.timeline.rest_s,
+                        config.timeline.baseline_window_s)
+    reference = best_periodic_forcing(timeline, sweep_seeds)
+    j_star = reference_on_seeds(reference, timeline, fresh_seeds)
+    evaluator = InProcessEvaluator()
+    rows = []
+    with tempfile.TemporaryDirectory(dir=folder) as scratch:
+        for seed in campaign_seeds:
+            store = CampaignStore(Path(scratch) / f"quality-{seed}.sqlite")
+            try:
+                result = Campaign(config, seed, store, evaluator, render_expressions=False).run()
+            finally:
+                store.close()
+            fresh = float(np.mean(law_on_seeds(result.best_law, timeline, fresh_seeds)))
+            margin = fresh - float(np.mean(j_star))
+            rows.append(QualityRow(seed, result.best_cost, fresh, margin, result.best_law))
+    return QualityReport(reference, j_star, rows)

@@ -23,7 +23,7 @@ from typing import Any
 
 from learner.errors import StoreError
 from learner.evaluators.base import Completed
-from learner.traces import TraceBlob
+from learner.traces import CODEC, TraceBlob
 from protocol.results import EvaluationResult
 from protocol.version import SOFTWARE_VERSION
 
@@ -108,6 +108,7 @@ CREATE TABLE IF NOT EXISTS traces (
     start_sample INTEGER NOT NULL,
     n_samples INTEGER NOT NULL,
     n_channels INTEGER NOT NULL,
+    codec TEXT NOT NULL,
     cp BLOB NOT NULL,
     commands BLOB,
     PRIMARY KEY (eval_idx, kind)
@@ -407,6 +408,7 @@ class CampaignStore:
                             blob.start_sample,
                             blob.n_samples,
                             blob.n_channels,
+                            CODEC,
                             blob.cp,
                             blob.commands,
                         )
@@ -420,8 +422,8 @@ class CampaignStore:
                 rows,
             )
             db.executemany(
-                "INSERT INTO traces(eval_idx, kind, start_sample, n_samples, n_channels, cp, commands)"
-                " VALUES (?, ?, ?, ?, ?, ?, ?)",
+                "INSERT INTO traces(eval_idx, kind, start_sample, n_samples, n_channels, codec, cp, commands)"
+                " VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
                 traces,
             )
             db.executemany(

@@ -262,9 +262,17 @@ class Status(_Message):
     fault_reason: str | None = None
     uptime_s: float = 0.0
     run_timing: TimingStats | None = Field(default=None, description="every tick since start, all states")
+    window_timing: TimingStats | None = Field(
+        default=None, description="the ticks of every window since start"
+    )
+    chore_max_us: float = Field(
+        default=0.0, description="longest between-evaluation chore (result, spool, trace)"
+    )
     messages_handled: int = 0
     handle_p99_us: float = 0.0
     handle_max_us: float = 0.0
+    handle_p99_us_by_type: dict[str, float] = Field(default_factory=dict)
+    handle_count_by_type: dict[str, int] = Field(default_factory=dict)
     dropped_sends: int = 0
 
 

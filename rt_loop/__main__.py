@@ -56,7 +56,9 @@ def _parser() -> argparse.ArgumentParser:
     loop.add_argument("--daq", choices=("sim", "nidaqmx"), help="DAQ back end (default sim)")
     loop.add_argument("--endpoint", help="ROUTER bind address (default tcp://127.0.0.1:5560; port * = any)")
     loop.add_argument("--unpaced", action="store_true", help="simulated plant as fast as possible, no clock")
-    loop.add_argument("--no-realtime", action="store_true", help="do not ask for SCHED_FIFO, affinity, mlockall")
+    loop.add_argument(
+        "--no-realtime", action="store_true", help="do not ask for SCHED_FIFO, affinity, mlockall"
+    )
     loop.add_argument("--cpu", type=int, help="CPU to pin the loop to (default: the last one)")
     loop.add_argument("--rest-s", type=float, help="valves-OFF rest before each evaluation, s")
     loop.add_argument("--settle-s", type=float, help="default settle time, s")
@@ -72,7 +74,10 @@ def _parser() -> argparse.ArgumentParser:
     loop.add_argument("--ready-file", type=Path, help="write the bound endpoint here once ready")
     loop.add_argument("--log-level", choices=("debug", "info", "warning", "error"))
     loop.add_argument(
-        "--set", action="append", default=[], metavar="KEY=VALUE",
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
         help="any LoopConfig key (value parsed as JSON when it parses, else a string); repeatable",
     )
     loop.add_argument("--print-config", action="store_true", help="print the merged configuration and exit")
@@ -136,7 +141,9 @@ def run_loop(args: argparse.Namespace) -> int:
     except (ValidationError, ValueError, OSError) as exc:
         return _config_error(exc)
     if args.print_config:
-        print(json.dumps({"loop": config.model_dump(mode="json"), "rig": rig.model_dump(mode="json")}, indent=2))
+        print(
+            json.dumps({"loop": config.model_dump(mode="json"), "rig": rig.model_dump(mode="json")}, indent=2)
+        )
         return EXIT_OK
     from rt_loop import sd_notify
     from rt_loop.daemon import LoopDaemon
@@ -164,7 +171,7 @@ def run_loop(args: argparse.Namespace) -> int:
         structlog.get_logger("rt_loop").exception("loop_failed")
         status = EXIT_CRASH
     finally:
-        signal.alarm(max(1, int(round(config.shutdown_timeout_s))))
+        signal.alarm(max(1, round(config.shutdown_timeout_s)))
         daemon.shutdown()
         signal.alarm(0)
     return status

@@ -25,6 +25,7 @@ from protocol.version import SOFTWARE_VERSION
 from rt_loop._jit import kernel_jit
 from rt_loop.compile import OFF_LAW, CompiledLaw, compile_law
 from rt_loop.kernel import WindowStats, new_state, tick, window_stats
+from sim_plant import keep_alive
 from sim_plant import layout as PL
 from sim_plant.config import N_EDGES, N_TAPS, PlantConfig
 from sim_plant.energetics import energetics
@@ -185,6 +186,28 @@ def _evaluate(
         k += 1
         stops += 1
     bacc[B_STOP_TICKS] = stops
+    keep_alive(
+        pf,
+        shapes,
+        table,
+        xf,
+        xi,
+        rng,
+        law_i,
+        law_f,
+        off_i,
+        off_f,
+        kf,
+        ki,
+        bacc,
+        cp_trace,
+        line_trace,
+        diag_trace,
+        latch,
+        u_out,
+        y,
+        diag,
+    )
 
 
 def _samples(seconds: float, config: PlantConfig, name: str) -> int:

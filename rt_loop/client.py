@@ -49,7 +49,6 @@ from protocol.messages import (
 )
 from protocol.version import SOFTWARE_VERSION
 
-
 _R = TypeVar("_R", bound=BaseModel)
 
 
@@ -86,8 +85,14 @@ def _new_socket(context: zmq.Context[Any], endpoint: str, server_key: bytes | No
 class _Heartbeat(threading.Thread):
     """Sends ``heartbeat`` with the session token from its own socket until stopped."""
 
-    def __init__(self, context: zmq.Context[Any], endpoint: str, server_key: bytes | None,
-                 session: str, interval_s: float) -> None:
+    def __init__(
+        self,
+        context: zmq.Context[Any],
+        endpoint: str,
+        server_key: bytes | None,
+        session: str,
+        interval_s: float,
+    ) -> None:
         super().__init__(name="lgpc-loop-heartbeat", daemon=True)
         self._socket = _new_socket(context, endpoint, server_key)
         self._session = session
@@ -123,7 +128,10 @@ class _Heartbeat(threading.Thread):
 
 
 class LoopClient:
-    """Talks to one ``lgpc loop``: ``connect``, ``hello``, ``baseline``/``submit``, ``poll_result``, ``ack``."""
+    """Talks to one ``lgpc loop``: ``connect``, ``hello``, ``baseline``/``submit``, ``poll_result``, ``ack``.
+
+    See docs/protocol.md ("The Python client") for the whole API and its heartbeat design.
+    """
 
     def __init__(
         self,
@@ -159,7 +167,9 @@ class LoopClient:
 
     def hello(self) -> Welcome:
         """Take the lease; the loop then re-sends every unacknowledged result."""
-        reply = self._request(Hello(id=self._next_id(), client_id=self.client_id, client_version=SOFTWARE_VERSION))
+        reply = self._request(
+            Hello(id=self._next_id(), client_id=self.client_id, client_version=SOFTWARE_VERSION)
+        )
         welcome = self._expect(reply, Welcome)
         self.welcome = welcome
         self._start_heartbeat(welcome)
@@ -181,7 +191,9 @@ class LoopClient:
     def __enter__(self) -> LoopClient:
         return self
 
-    def __exit__(self, kind: type[BaseException] | None, value: BaseException | None, tb: TracebackType | None) -> None:
+    def __exit__(
+        self, kind: type[BaseException] | None, value: BaseException | None, tb: TracebackType | None
+    ) -> None:
         self.close()
 
     @property
@@ -203,7 +215,11 @@ class LoopClient:
         """Queue a valves-OFF baseline; return its eval id (the result carries ``unforced_cp``)."""
         eval_id = eval_id or f"baseline-{uuid4().hex[:12]}"
         request = Baseline(
-            id=self._next_id(), eval_id=eval_id, window_s=window_s, settle_s=settle_s, trace_s=trace_s,
+            id=self._next_id(),
+            eval_id=eval_id,
+            window_s=window_s,
+            settle_s=settle_s,
+            trace_s=trace_s,
             record_trace=record_trace,
         )
         self._expect(self._request(request), Accepted)
@@ -222,11 +238,20 @@ class LoopClient:
         """Queue a law (or an N x 4 0/1 ``replay`` command sequence); return its eval id."""
         data: bytes | None = None
         if replay is not None:
-            data = np.ascontiguousarray(replay, dtype=np.uint8).tobytes() if isinstance(replay, np.ndarray) else replay
+            data = (
+                np.ascontiguousarray(replay, dtype=np.uint8).tobytes()
+                if isinstance(replay, np.ndarray)
+                else replay
+            )
             replay_ticks(data)
         eval_id = eval_id or f"eval-{uuid4().hex[:12]}"
         request = Evaluate(
-            id=self._next_id(), eval_id=eval_id, law=law, replay=data, settle_s=settle_s, window_s=window_s,
+            id=self._next_id(),
+            eval_id=eval_id,
+            law=law,
+            replay=data,
+            settle_s=settle_s,
+            window_s=window_s,
             record_trace=record_trace,
         )
         self._expect(self._request(request), Accepted)
@@ -337,7 +362,8 @@ class LoopClient:
             reply = self._receive(deadline - time.monotonic())
             if reply is None:
                 raise LoopTimeoutError(
-                    f"no reply to {getattr(message, 'type', '?')} within {self.timeout_s} s from {self._endpoint}"
+                    f"no reply to {getattr(message, 'type', '?')} within {self.timeout_s} s "
+                    f"from {self._endpoint}"
                 )
             if self._absorb(reply, waiting_id=request_id):
                 return reply

@@ -14,7 +14,12 @@ from typing import Any, Literal
 from urllib.parse import urlsplit
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
-from pydantic_settings import BaseSettings, PydanticBaseSettingsSource, SettingsConfigDict, TomlConfigSettingsSource
+from pydantic_settings import (
+    BaseSettings,
+    PydanticBaseSettingsSource,
+    SettingsConfigDict,
+    TomlConfigSettingsSource,
+)
 
 from protocol.constants import N_FEEDBACK_SENSORS, N_SENSORS
 
@@ -28,11 +33,17 @@ class LoopConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    endpoint: str = Field(default=DEFAULT_ENDPOINT, description="ZeroMQ ROUTER bind address; port * picks a free one")
-    curve_secret_key_file: Path | None = Field(default=None, description="zmq certificate (zmq.auth) enabling CURVE")
+    endpoint: str = Field(
+        default=DEFAULT_ENDPOINT, description="ZeroMQ ROUTER bind address; port * picks a free one"
+    )
+    curve_secret_key_file: Path | None = Field(
+        default=None, description="zmq certificate (zmq.auth) enabling CURVE"
+    )
     daq: Literal["sim", "nidaqmx"] = "sim"
     rig_file: Path | None = Field(default=None, description="RigConfig TOML; None uses the default rig")
-    paced: bool = Field(default=True, description="False: the simulated plant runs as fast as it can (--unpaced)")
+    paced: bool = Field(
+        default=True, description="False: the simulated plant runs as fast as it can (--unpaced)"
+    )
     realtime: bool = Field(default=True, description="try SCHED_FIFO, affinity, mlockall, timer slack")
     rt_priority: int = Field(default=80, ge=1, le=99)
     cpu: int | None = Field(default=None, ge=0, description="CPU to pin the loop to; None: the last one")
@@ -40,10 +51,18 @@ class LoopConfig(BaseModel):
     freeze_gc: bool = Field(default=True, description="freeze and disable gc after warm-up (paced clocks)")
     timer_slack_ns: int = Field(default=1, ge=1, le=50_000_000)
     sleep_margin_us: float = Field(default=100.0, ge=0, le=10_000)
-    handle_slack_us: float = Field(default=250.0, ge=0, le=10_000, description="handle a message only with this much time left before the next deadline"
+    handle_slack_us: float = Field(
+        default=250.0,
+        ge=0,
+        le=10_000,
+        description="handle a message only with this much time left before the next deadline",
     )
-    rest_s: float | None = Field(default=None, ge=0, le=600, description="valves-OFF rest before each evaluation (maximum)")
-    rest_p0_recovered: float | None = Field(default=None, description="end the rest early once the reservoir_pressure auxiliary reads at least this (its unit)"
+    rest_s: float | None = Field(
+        default=None, ge=0, le=600, description="valves-OFF rest before each evaluation (maximum)"
+    )
+    rest_p0_recovered: float | None = Field(
+        default=None,
+        description="end the rest early once the reservoir_pressure auxiliary reads at least this (its unit)",
     )
     settle_s: float = Field(default=0.5, ge=0, le=3600)
     window_s: float = Field(default=10.0, gt=0, le=86_400)
@@ -59,21 +78,42 @@ class LoopConfig(BaseModel):
     heartbeat_interval_s: float = Field(default=0.5, gt=0, le=60)
     lease_timeout_s: float = Field(default=5.0, gt=0, le=3600)
     resend_interval_s: float = Field(default=2.0, gt=0, le=3600)
-    spool_dir: Path = Path("~/.local/state/lgpc/spool")
-    trace_dir: Path = Path("~/.local/state/lgpc/traces")
-    max_missed_per_window: int = Field(default=0, ge=0, description="more missed deadlines than this: result invalid")
+    spool_dir: Path = Field(
+        default=Path("~/.local/state/lgpc/spool"), validate_default=True, description="unacknowledged results"
+    )
+    trace_dir: Path = Field(default=Path("~/.local/state/lgpc/traces"), validate_default=True)
+    max_missed_per_window: int = Field(
+        default=0, ge=0, description="more missed deadlines than this: result invalid"
+    )
     fault_missed_per_window: int = Field(default=200, ge=0, description="more than this in one window: FAULT")
-    fault_invalid_in_row: int = Field(default=3, ge=1, description="this many invalid results in a row: FAULT")
-    fault_daq_errors: int = Field(default=10, ge=0, description="more DAQ read errors than this in one job: FAULT")
-    watchdog_missed_per_s: int = Field(default=20, ge=0, description="WATCHDOG=1 only while the last second missed at most this")
+    fault_invalid_in_row: int = Field(
+        default=3, ge=1, description="this many invalid results in a row: FAULT"
+    )
+    fault_daq_errors: int = Field(
+        default=10, ge=0, description="more DAQ read errors than this in one job: FAULT"
+    )
+    watchdog_missed_per_s: int = Field(
+        default=20, ge=0, description="WATCHDOG=1 only while the last second missed at most this"
+    )
     sim_seed: int = Field(default=0, ge=0, description="seed of the simulated plant's noise")
-    sim_plant_file: Path | None = Field(default=None, description="TOML with a [plant] table (sim_plant configuration)")
+    sim_plant_file: Path | None = Field(
+        default=None, description="TOML with a [plant] table (sim_plant configuration)"
+    )
     sim_variant: str = Field(default="default", description="named plant variant from sim_plant_file")
     sim_multi_input: bool = Field(default=True, description="simulated plant with 4 independent edges")
-    shutdown_timeout_s: float = Field(default=5.0, gt=0, le=300, description="graceful shutdown deadline, then a hard kill (keep below TimeoutStopSec)"
+    fused_sim: bool = Field(
+        default=True, description="plant step and kernel as one numba call (simulated DAQ)"
+    )
+    shutdown_timeout_s: float = Field(
+        default=5.0,
+        gt=0,
+        le=300,
+        description="graceful shutdown deadline, then a hard kill (keep below TimeoutStopSec)",
     )
     log_level: Literal["debug", "info", "warning", "error"] = "info"
-    ready_file: Path | None = Field(default=None, description="written with the bound endpoint once the loop is ready")
+    ready_file: Path | None = Field(
+        default=None, description="written with the bound endpoint once the loop is ready"
+    )
 
     @field_validator("feedback_sensors")
     @classmethod
@@ -92,16 +132,19 @@ class LoopConfig(BaseModel):
     def _consistent(self) -> LoopConfig:
         if self.min_baseline_window_s > self.max_window_s:
             raise ValueError(
-                f"min_baseline_window_s ({self.min_baseline_window_s}) exceeds max_window_s ({self.max_window_s})"
+                f"min_baseline_window_s ({self.min_baseline_window_s}) exceeds "
+                f"max_window_s ({self.max_window_s})"
             )
         if self.window_s > self.max_window_s:
             raise ValueError(f"window_s ({self.window_s}) exceeds max_window_s ({self.max_window_s})")
         if not self.paced and self.daq != "sim":
-            raise ValueError("paced = false (--unpaced) needs daq = 'sim'; the hardware clock cannot run faster")
+            raise ValueError(
+                "paced = false (--unpaced) needs daq = 'sim'; the hardware clock cannot run faster"
+            )
         if self.curve_secret_key_file is None and not endpoint_is_loopback(self.endpoint):
             raise ValueError(
                 f"endpoint {self.endpoint!r} is not loopback; binding elsewhere needs CURVE: "
-                "set curve_secret_key_file to a zmq certificate (python -m zmq.auth / zmq.auth.create_certificates)"
+                "set curve_secret_key_file to a zmq certificate (zmq.auth.create_certificates)"
             )
         return self
 

@@ -22,7 +22,7 @@ import numpy as np
 import structlog
 from pydantic import BaseModel
 
-from hw_drivers.base import DaqBackend, DaqError, DaqWriteError
+from hw_drivers.base import DaqBackend, DaqError
 from protocol import codec
 from protocol.constants import GUARD_MIN_TICKS, N_SENSORS
 from protocol.errors import ErrorCode, ProtocolError
@@ -31,7 +31,6 @@ from protocol.messages import (
     Abort,
     Accepted,
     Ack,
-    ArrayPayload,
     AuxiliaryDescription,
     Baseline,
     Bye,
@@ -57,7 +56,8 @@ from rt_loop import kernel
 from rt_loop import layout as L
 from rt_loop.compile import OFF_LAW
 from rt_loop.config import LoopConfig
-from rt_loop.jobs import Job, JobRejected, baseline_job, evaluate_job, max_replay_ticks, prepare
+from rt_loop.fused import fused_arguments, sim_tick, warm_up_fused
+from rt_loop.jobs import Job, JobRejectedError, baseline_job, evaluate_job, max_replay_ticks, prepare
 from rt_loop.outcome import BaselineRef, ResultContext, build_result
 from rt_loop.realtime import (
     RealtimeReport,
@@ -136,6 +136,7 @@ class LoopDaemon:
         self.current: Job | None = None
         self.finished: Job | None = None
         self.baseline: BaselineRef | None = None
+        self._last_baseline_reasons: list[str] = []
         self.invalid_in_row = 0
         self.fault_reason: str | None = None
         self.shutting_down = False
@@ -158,6 +159,10 @@ class LoopDaemon:
         self.win_compute = Histogram()
         self.run_lateness = Histogram()
         self.run_compute = Histogram()
+        self.all_windows_lateness = Histogram()
+        self.all_windows_compute = Histogram()
+        self.all_windows_missed = 0
+        self.chore_ns = Histogram()
         self.missed_total = 0
         self.daq_errors_total = 0
         self.ticks_run = 0
@@ -177,6 +182,7 @@ class LoopDaemon:
         self._next_watchdog_ns = 0
         self._missed_at_last_ping = 0
         self.sim_diag = getattr(daq, "diag", None) if hasattr(daq, "plant_config") else None
+        self.fused = fused_arguments(daq, self.volts) if config.fused_sim else None
         self._m_sum = 0.0
         self._v3_sum = 0.0
         self._handlers: dict[str, Callable[[bytes, Any], None]] = {
@@ -191,6 +197,7 @@ class LoopDaemon:
             "bye": self._on_bye,
         }
         self.handle_ns = Histogram()
+        self.handle_ns_by_type: dict[str, Histogram] = {}
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -199,6 +206,8 @@ class LoopDaemon:
         codec.probe()
         kernel.warm_up()
         warm_up_replay()
+        if self.fused is not None:
+            warm_up_fused(self.fused)
         self.daq.start()
         self.daq.write(self.u)
         self.daq.safe_state()
@@ -316,6 +325,8 @@ class LoopDaemon:
         server = self.server
         slack = self.handle_slack_ns
         sim_diag = self.sim_diag
+        fused = self.fused
+        fused_tick: Any = sim_tick
         stop_at = None if max_ticks is None else self.ticks_run + max_ticks
         if hardware:
             anchor_ns = pc()
@@ -327,30 +338,46 @@ class LoopDaemon:
                 deadline = self.t0_ns + k * period
                 wake = wait_until(deadline, margin)
             elif not hardware:
-                if server is not None and self.state in (LoopState.IDLE, LoopState.FAULT) and not server.readable():
+                if (
+                    server is not None
+                    and self.state in (LoopState.IDLE, LoopState.FAULT)
+                    and not server.readable()
+                ):
                     server.wait_readable(1)
                 wake = pc()
                 deadline = wake
-            try:
-                daq.read_into(volts)
-            except DaqError:
-                volts.fill(np.nan)
-                self._daq_read_error()
-            if hardware:
-                wake = pc()
-                deadline = anchor_ns + (k - anchor_k) * period
-                if wake < deadline:
-                    anchor_ns = wake
-                    anchor_k = k
-                    deadline = wake
-            if self.replay_cmds is None:
-                tick(self.law_i, self.law_f, sf, si, volts, self.job_k, self.in_window, u)
+            if fused is not None and self.replay_cmds is None:
+                fused_tick(*fused, self.law_i, self.law_f, sf, si, self.job_k, self.in_window, u)
             else:
-                rtick(self.law_i, sf, si, volts, self.replay_cmds, self.job_k % self.replay_n, self.in_window, u)
-            try:
-                daq.write(u)
-            except DaqError as exc:
-                self._enter_fault(f"DAQ write failed: {exc}")
+                try:
+                    daq.read_into(volts)
+                except DaqError:
+                    volts.fill(np.nan)
+                    self._daq_read_error()
+                if hardware:
+                    wake = pc()
+                    deadline = anchor_ns + (k - anchor_k) * period
+                    if wake < deadline:
+                        anchor_ns = wake
+                        anchor_k = k
+                        deadline = wake
+                if self.replay_cmds is None:
+                    tick(self.law_i, self.law_f, sf, si, volts, self.job_k, self.in_window, u)
+                else:
+                    rtick(
+                        self.law_i,
+                        sf,
+                        si,
+                        volts,
+                        self.replay_cmds,
+                        self.job_k % self.replay_n,
+                        self.in_window,
+                        u,
+                    )
+                try:
+                    daq.write(u)
+                except DaqError as exc:
+                    self._enter_fault(f"DAQ write failed: {exc}")
             done = pc()
             self.ticks_run += 1
             lateness = wake - deadline
@@ -382,7 +409,11 @@ class LoopDaemon:
                 self.phase_left = 0
             if self.phase_left <= 0:
                 self._phase_end()
-            if server is not None and server.readable() and (not software or deadline + period - pc() > slack):
+            if (
+                server is not None
+                and server.readable()
+                and (not software or deadline + period - pc() > slack)
+            ):
                 self._service_one(server)
             if self.ticks_run >= self._next_housekeeping or self._chores_due:
                 if not software or deadline + period - pc() > slack:
@@ -409,8 +440,13 @@ class LoopDaemon:
     def _transition(self, target: LoopState, reason: str) -> None:
         check_transition(self.state, target)
         self._log_queue.append(
-            {"event": "transition", "from_state": self.state.value, "to_state": target.value,
-             "reason": reason, "tick": self.k}
+            {
+                "event": "transition",
+                "from_state": self.state.value,
+                "to_state": target.value,
+                "reason": reason,
+                "tick": self.k,
+            }
         )
         self.state = target
 
@@ -559,6 +595,9 @@ class LoopDaemon:
         stats = kernel.window_stats(self.kstate)
         if stats.window_ticks == 0:
             return
+        self.all_windows_lateness.merge(self.win_lateness)
+        self.all_windows_compute.merge(self.win_compute)
+        self.all_windows_missed += job.window_missed
         result_id = uuid4().hex[:16]
         trace_ref = None
         if job.trace is not None:
@@ -584,13 +623,23 @@ class LoopDaemon:
         )
         payload = codec.encode(message)
         self.spool.put(result_id, payload)
-        if job.kind == "baseline" and result.valid:
-            self.baseline = BaselineRef(result_id=result_id, mean_cp=result.mean_cp)
+        if job.kind == "baseline":
+            self._last_baseline_reasons = list(result.invalid_reasons)
+            if result.valid:
+                self.baseline = BaselineRef(result_id=result_id, mean_cp=result.mean_cp)
         self.invalid_in_row = 0 if result.valid else self.invalid_in_row + 1
         self._log_queue.append(
-            {"event": "result", "eval_id": job.eval_id, "result_id": result_id, "kind": job.kind,
-             "j": result.j, "valid": result.valid, "reasons": result.invalid_reasons,
-             "missed": result.timing.missed_deadlines, "lateness_p999_us": result.timing.lateness_p999_us}
+            {
+                "event": "result",
+                "eval_id": job.eval_id,
+                "result_id": result_id,
+                "kind": job.kind,
+                "j": result.j,
+                "valid": result.valid,
+                "reasons": result.invalid_reasons,
+                "missed": result.timing.missed_deadlines,
+                "lateness_p999_us": result.timing.lateness_p999_us,
+            }
         )
         holder = self._holder()
         if holder is not None:
@@ -602,7 +651,9 @@ class LoopDaemon:
                     f"(fault_missed_per_window = {self.config.fault_missed_per_window})"
                 )
             elif self.invalid_in_row >= self.config.fault_invalid_in_row:
-                self._enter_fault(f"{self.invalid_in_row} invalid results in a row (last: {result.invalid_reasons})")
+                self._enter_fault(
+                    f"{self.invalid_in_row} invalid results in a row (last: {result.invalid_reasons})"
+                )
         collect_between_evaluations()
 
     def _diagnostics(self, j: float | None, window_ticks: int) -> dict[str, float]:
@@ -665,23 +716,37 @@ class LoopDaemon:
         start = time.perf_counter_ns()
         received = server.receive()
         if received is not None:
-            self.handle_payload(*received)
-        self.handle_ns.record(time.perf_counter_ns() - start)
+            kind = self.handle_payload(*received)
+            elapsed = time.perf_counter_ns() - start
+            self.handle_ns.record(elapsed)
+            by_type = self.handle_ns_by_type.get(kind)
+            if by_type is None:
+                by_type = self.handle_ns_by_type[kind] = Histogram()
+            by_type.record(elapsed)
 
-    def handle_payload(self, identity: bytes, payload: bytes) -> None:
-        """Decode, validate and act on one message; every failure becomes an ``error`` or ``rejected``."""
+    def handle_payload(self, identity: bytes, payload: bytes) -> str:
+        """Decode, validate and act on one message; every failure becomes an ``error`` or ``rejected``.
+
+        Returns the request type (``error`` when the message could not be read).
+        """
         try:
             request: Request = codec.decode_request(
-                payload, max_bytes=self.config.max_message_bytes, max_instructions=self.config.max_instructions
+                payload,
+                max_bytes=self.config.max_message_bytes,
+                max_instructions=self.config.max_instructions,
             )
         except ProtocolError as exc:
             self._send(identity, Error(id=exc.request_id, code=exc.code, message=exc.message))
-            return
+            return "error"
         try:
             self._handlers[request.type](identity, request)
         except Exception as exc:  # a bug must not stop the loop: report and carry on
             self._log_queue.append({"event": "handler_failed", "type": request.type, "error": repr(exc)})
-            self._send(identity, Error(id=request.id, code=ErrorCode.INTERNAL, message=f"{type(exc).__name__}: {exc}"))
+            self._send(
+                identity,
+                Error(id=request.id, code=ErrorCode.INTERNAL, message=f"{type(exc).__name__}: {exc}"),
+            )
+        return request.type
 
     def _lease_gate(self, identity: bytes, request_id: Any, eval_id: str | None = None) -> bool:
         server = self.server
@@ -697,7 +762,10 @@ class LoopDaemon:
 
     def _on_hello(self, identity: bytes, request: Hello) -> None:
         if self.shutting_down:
-            self._send(identity, Rejected(id=request.id, code=ErrorCode.SHUTTING_DOWN, message="the loop is stopping"))
+            self._send(
+                identity,
+                Rejected(id=request.id, code=ErrorCode.SHUTTING_DOWN, message="the loop is stopping"),
+            )
             return
         server = self.server
         session = "local"
@@ -747,7 +815,9 @@ class LoopDaemon:
                 feedback_sensors=list(config.feedback_sensors),
                 actuators=list(_ACTUATORS),
                 valve_lines=list(rig.valve_lines),
-                auxiliary=[AuxiliaryDescription(name=a.name, role=a.role, unit=a.unit) for a in rig.auxiliary],
+                auxiliary=[
+                    AuxiliaryDescription(name=a.name, role=a.role, unit=a.unit) for a in rig.auxiliary
+                ],
                 calibration_hash=rig.calibration_hash(),
                 q_kind=rig.q.kind,
                 q_pa=self.q_pa if self.q_pa > 0 else None,
@@ -761,7 +831,7 @@ class LoopDaemon:
                 max_replay_ticks=max_replay_ticks(config, self.rate_hz),
                 operators=list(OPERATOR_NAMES),
             ),
-            clock=self.clock,  # type: ignore[arg-type]
+            clock=self.clock,
             realtime_granted=self.realtime.granted,
             realtime_missing=list(self.realtime.missing),
             rest_s=config.effective_rest_s,
@@ -788,24 +858,29 @@ class LoopDaemon:
         elif any(job.eval_id == eval_id for job in self._pending_jobs()):
             code, text = ErrorCode.DUPLICATE_EVAL_ID, f"eval_id {eval_id!r} is already queued or running"
         elif pending >= self.config.queue_depth:
-            code, text = ErrorCode.QUEUE_FULL, f"{pending} evaluations pending (queue_depth = {self.config.queue_depth})"
+            code, text = (
+                ErrorCode.QUEUE_FULL,
+                f"{pending} evaluations pending (queue_depth = {self.config.queue_depth})",
+            )
         if code is None:
             try:
                 job = build()
-            except JobRejected as exc:
+            except JobRejectedError as exc:
                 code, text = exc.code, exc.message
         if code is not None:
             self._send(identity, Rejected(id=request_id, code=code, message=text, eval_id=eval_id))
             return
-        if job.kind != "baseline" and self.baseline is None and not any(
-            j.kind == "baseline" for j in self._pending_jobs()
+        if (
+            job.kind != "baseline"
+            and self.baseline is None
+            and not any(j.kind == "baseline" for j in self._pending_jobs())
         ):
             self._send(
                 identity,
                 Rejected(
                     id=request_id,
                     code=ErrorCode.NO_BASELINE,
-                    message="no baseline measured or queued yet: send baseline first (J divides by it)",
+                    message=self._no_baseline_message(),
                     eval_id=eval_id,
                 ),
             )
@@ -814,6 +889,15 @@ class LoopDaemon:
         self._send(identity, Accepted(id=request_id, eval_id=eval_id, queue_position=pending))
         if self.state is LoopState.IDLE:
             self._begin_rest(f"{eval_id} queued")
+
+    def _no_baseline_message(self) -> str:
+        if self._last_baseline_reasons:
+            return (
+                "no valid baseline: the last one was invalid ("
+                + "; ".join(self._last_baseline_reasons)
+                + "); send baseline again (J divides by it)"
+            )
+        return "no baseline measured or queued yet: send baseline first (J divides by it)"
 
     def _pending_jobs(self) -> list[Job]:
         jobs = list(self.queue)
@@ -856,12 +940,29 @@ class LoopDaemon:
             fault_reason=self.fault_reason,
             uptime_s=(time.perf_counter_ns() - self._started_ns) / 1e9,
             run_timing=timing_stats(
-                self.clock, self.ticks_run, self.run_lateness, self.run_compute, self.missed_total,
-                self.daq.late_samples, self.realtime.granted,
+                self.clock,
+                self.ticks_run,
+                self.run_lateness,
+                self.run_compute,
+                self.missed_total,
+                self.daq.late_samples,
+                self.realtime.granted,
             ),
+            window_timing=timing_stats(
+                self.clock,
+                self.all_windows_lateness.count,
+                self.all_windows_lateness,
+                self.all_windows_compute,
+                self.all_windows_missed,
+                0,
+                self.realtime.granted,
+            ),
+            chore_max_us=self.chore_ns.max_us,
             messages_handled=self.handle_ns.count,
             handle_p99_us=self.handle_ns.quantile_us(0.99),
             handle_max_us=self.handle_ns.max_us,
+            handle_p99_us_by_type={k: h.quantile_us(0.99) for k, h in self.handle_ns_by_type.items()},
+            handle_count_by_type={k: h.count for k, h in self.handle_ns_by_type.items()},
             dropped_sends=self.server.dropped_sends if self.server is not None else 0,
         )
 
@@ -898,7 +999,9 @@ class LoopDaemon:
         if not self._lease_gate(identity, request.id):
             return
         removed = self.spool.ack(request.result_id)
-        self._send(identity, Ok(id=request.id, detail="" if removed else "not pending (already acknowledged?)"))
+        self._send(
+            identity, Ok(id=request.id, detail="" if removed else "not pending (already acknowledged?)")
+        )
 
     def _on_heartbeat(self, identity: bytes, request: HeartbeatRequest) -> None:
         server = self.server
@@ -913,7 +1016,11 @@ class LoopDaemon:
         if self.state is not LoopState.FAULT:
             self._send(
                 identity,
-                Rejected(id=request.id, code=ErrorCode.BAD_STATE, message=f"reset applies in FAULT; the loop is {self.state.value}"),
+                Rejected(
+                    id=request.id,
+                    code=ErrorCode.BAD_STATE,
+                    message=f"reset applies in FAULT; the loop is {self.state.value}",
+                ),
             )
             return
         self.fault_reason = None
@@ -939,8 +1046,13 @@ class LoopDaemon:
             dropped.insert(0, job.eval_id)
             self._idle("lease lapsed before the next evaluation started")
         self._log_queue.append(
-            {"event": "lease_released", "client_id": lease.client_id if lease else None, "reason": reason,
-             "dropped": dropped, "running": self.current.eval_id if self.current else None}
+            {
+                "event": "lease_released",
+                "client_id": lease.client_id if lease else None,
+                "reason": reason,
+                "dropped": dropped,
+                "running": self.current.eval_id if self.current else None,
+            }
         )
 
     # ------------------------------------------------------------------ housekeeping
@@ -958,11 +1070,15 @@ class LoopDaemon:
                 server.send(lease.identity, HeartbeatReply(state=self.state.value, unacked=len(self.spool)))
         if self.finished is not None:
             if not self.line_view.any():
+                start = time.perf_counter_ns()
                 self._finalise()
+                self.chore_ns.record(time.perf_counter_ns() - start)
             return
         job = self.current
         if self.state is LoopState.REST and job is not None and not job.prepared:
+            start = time.perf_counter_ns()
             prepare(job, len(self.rig.auxiliary))
+            self.chore_ns.record(time.perf_counter_ns() - start)
             return
         self._chores_due = False
         if self._pitot_index() is not None:

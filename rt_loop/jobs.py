@@ -2,7 +2,7 @@
 
 Everything a request can get wrong is checked here, before the job is queued: the law
 compiles and reads only the rig's feedback taps, a replay is whole 0/1 rows, durations are
-within the loop's limits. A failed check raises ``JobRejected`` with its protocol code.
+within the loop's limits. A failed check raises ``JobRejectedError`` with its protocol code.
 """
 
 from __future__ import annotations
@@ -23,12 +23,11 @@ from rt_loop.config import LoopConfig
 from rt_loop.recorder import TraceBuffer
 from rt_loop.replay import REPLAY_LAW, commands_from_bytes
 
-
 DEFAULT_UNFORCED_S = 1.0
 """Seconds of unforced Cp a baseline returns inline when the request names none."""
 
 
-class JobRejected(Exception):
+class JobRejectedError(Exception):
     """A request the loop turns down; ``code`` goes into the ``rejected`` reply."""
 
     def __init__(self, code: ErrorCode, message: str) -> None:
@@ -72,32 +71,36 @@ class Job:
 
 
 def _ticks(seconds: float, rate_hz: int) -> int:
-    return int(round(seconds * rate_hz))
+    return round(seconds * rate_hz)
 
 
 def _window(value: float | None, default: float, config: LoopConfig, rate_hz: int, what: str) -> int:
     seconds = default if value is None else value
     if seconds > config.max_window_s:
-        raise JobRejected(
-            ErrorCode.OUT_OF_RANGE, f"{what} window_s = {seconds} exceeds the loop's max_window_s = {config.max_window_s}"
+        raise JobRejectedError(
+            ErrorCode.OUT_OF_RANGE,
+            f"{what} window_s = {seconds} exceeds the loop's max_window_s = {config.max_window_s}",
         )
     ticks = _ticks(seconds, rate_hz)
     if ticks < 1:
-        raise JobRejected(ErrorCode.OUT_OF_RANGE, f"{what} window_s = {seconds} is shorter than one sample")
+        raise JobRejectedError(
+            ErrorCode.OUT_OF_RANGE, f"{what} window_s = {seconds} is shorter than one sample"
+        )
     return ticks
 
 
 def _settle(value: float | None, config: LoopConfig, rate_hz: int) -> int:
     seconds = config.settle_s if value is None else value
     if seconds > config.max_window_s:
-        raise JobRejected(
-            ErrorCode.OUT_OF_RANGE, f"settle_s = {seconds} exceeds the loop's max_window_s = {config.max_window_s}"
+        raise JobRejectedError(
+            ErrorCode.OUT_OF_RANGE,
+            f"settle_s = {seconds} exceeds the loop's max_window_s = {config.max_window_s}",
         )
     return _ticks(seconds, rate_hz)
 
 
 def check_inputs(compiled: CompiledLaw, feedback_sensors: list[int]) -> None:
-    """Raise JobRejected when the effective law reads a tap outside ``feedback_sensors``."""
+    """Raise JobRejectedError when the effective law reads a tap outside ``feedback_sensors``."""
     allowed = set(feedback_sensors)
     lacking = []
     for name in compiled.inputs_read:
@@ -105,7 +108,7 @@ def check_inputs(compiled: CompiledLaw, feedback_sensors: list[int]) -> None:
         if binding.kind is not InputKind.HARMONIC and binding.sensor + 1 not in allowed:
             lacking.append(name)
     if lacking:
-        raise JobRejected(
+        raise JobRejectedError(
             ErrorCode.INPUT_UNAVAILABLE,
             f"the law reads {', '.join(lacking)}; this rig offers taps {feedback_sensors} for feedback "
             "(and harmonics h1..h9)",
@@ -120,20 +123,38 @@ def evaluate_job(request: Evaluate, config: LoopConfig, rate_hz: int) -> Job:
         try:
             compiled = compile_law(request.law)
         except ValueError as exc:
-            raise JobRejected(ErrorCode.INVALID_LAW, str(exc)) from None
+            raise JobRejectedError(ErrorCode.INVALID_LAW, str(exc)) from None
         check_inputs(compiled, config.feedback_sensors)
-        return Job("law", request.eval_id, request.id, compiled, compiled.law_hash, settle, window, request.record_trace)
+        return Job(
+            "law",
+            request.eval_id,
+            request.id,
+            compiled,
+            compiled.law_hash,
+            settle,
+            window,
+            request.record_trace,
+        )
     data = request.replay or b""
     try:
         n = replay_ticks(data)
     except ValueError as exc:
-        raise JobRejected(ErrorCode.INVALID_REPLAY, str(exc)) from None
+        raise JobRejectedError(ErrorCode.INVALID_REPLAY, str(exc)) from None
     limit = max_replay_ticks(config, rate_hz)
     if n > limit:
-        raise JobRejected(ErrorCode.INVALID_REPLAY, f"replay of {n} ticks exceeds the loop's limit of {limit}")
+        raise JobRejectedError(
+            ErrorCode.INVALID_REPLAY, f"replay of {n} ticks exceeds the loop's limit of {limit}"
+        )
     digest = "replay-" + hashlib.sha256(data).hexdigest()[:25]
     return Job(
-        "replay", request.eval_id, request.id, REPLAY_LAW, digest, settle, window, request.record_trace,
+        "replay",
+        request.eval_id,
+        request.id,
+        REPLAY_LAW,
+        digest,
+        settle,
+        window,
+        request.record_trace,
         replay=commands_from_bytes(data),
     )
 
@@ -143,7 +164,7 @@ def baseline_job(request: Baseline, config: LoopConfig, rate_hz: int) -> Job:
     default = max(config.window_s, config.min_baseline_window_s)
     window = _window(request.window_s, default, config, rate_hz, "baseline")
     if window < _ticks(config.min_baseline_window_s, rate_hz):
-        raise JobRejected(
+        raise JobRejectedError(
             ErrorCode.OUT_OF_RANGE,
             f"baseline window_s = {request.window_s} is below the loop's min_baseline_window_s = "
             f"{config.min_baseline_window_s} (the architecture asks T_baseline >= 10 s on the rig)",
@@ -152,17 +173,26 @@ def baseline_job(request: Baseline, config: LoopConfig, rate_hz: int) -> Job:
     if request.trace_s is None:
         unforced = min(window, _ticks(DEFAULT_UNFORCED_S, rate_hz))
     if unforced > window:
-        raise JobRejected(ErrorCode.OUT_OF_RANGE, f"trace_s = {request.trace_s} exceeds the baseline window")
+        raise JobRejectedError(
+            ErrorCode.OUT_OF_RANGE, f"trace_s = {request.trace_s} exceeds the baseline window"
+        )
     settle = _settle(request.settle_s, config, rate_hz)
     return Job(
-        "baseline", request.eval_id, request.id, OFF_LAW, OFF_LAW.law_hash, settle, window, request.record_trace,
+        "baseline",
+        request.eval_id,
+        request.id,
+        OFF_LAW,
+        OFF_LAW.law_hash,
+        settle,
+        window,
+        request.record_trace,
         unforced_ticks=unforced,
     )
 
 
 def max_replay_ticks(config: LoopConfig, rate_hz: int) -> int:
     """The longest replay sequence accepted: one max window, and what fits in a message."""
-    return min(int(math.ceil(config.max_window_s * rate_hz)), config.max_message_bytes // 4)
+    return min(math.ceil(config.max_window_s * rate_hz), config.max_message_bytes // 4)
 
 
 def prepare(job: Job, n_aux: int) -> None:
@@ -174,4 +204,12 @@ def prepare(job: Job, n_aux: int) -> None:
     job.prepared = True
 
 
-__all__ = ["Job", "JobRejected", "baseline_job", "check_inputs", "evaluate_job", "max_replay_ticks", "prepare"]
+__all__ = [
+    "Job",
+    "JobRejectedError",
+    "baseline_job",
+    "check_inputs",
+    "evaluate_job",
+    "max_replay_ticks",
+    "prepare",
+]

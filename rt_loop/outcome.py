@@ -49,7 +49,8 @@ def invalid_reasons(job: Job, stats: WindowStats, context: ResultContext) -> lis
     reasons: list[str] = []
     if job.window_missed > context.max_missed_per_window:
         reasons.append(
-            f"{job.window_missed} missed deadlines in the window (max_missed_per_window = {context.max_missed_per_window})"
+            f"{job.window_missed} missed deadlines in the window "
+            f"(max_missed_per_window = {context.max_missed_per_window})"
         )
     if job.late_samples:
         reasons.append(f"{job.late_samples} late samples reported by the DAQ")
@@ -88,11 +89,16 @@ def build_result(
             baseline_id = baseline.result_id
             j = stats.mean_cp / baseline.mean_cp
     timing = timing_stats(
-        context.clock, stats.window_ticks, lateness, compute, job.window_missed, job.late_samples,
+        context.clock,
+        stats.window_ticks,
+        lateness,
+        compute,
+        job.window_missed,
+        job.late_samples,
         context.realtime_granted,
     )
     result = EvaluationResult(
-        kind=job.kind,  # type: ignore[arg-type]
+        kind=job.kind,
         law_hash=job.law_hash,
         j=j,
         mean_cp=stats.mean_cp,

@@ -55,7 +55,9 @@ class LoopServer:
 
             public, secret = load_certificate(str(curve_secret_key_file))
             if secret is None:
-                raise ValueError(f"{curve_secret_key_file} holds no secret key; give the server's .key_secret file")
+                raise ValueError(
+                    f"{curve_secret_key_file} holds no secret key; give the server's .key_secret file"
+                )
             self.socket.curve_secretkey = secret
             self.socket.curve_publickey = public
             self.socket.curve_server = True

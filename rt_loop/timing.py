@@ -54,15 +54,19 @@ class Histogram:
         self.max_ns = max(self.max_ns, other.max_ns)
 
     def quantile_us(self, q: float) -> float:
-        """Upper edge of the bin holding the q-quantile, capped at the maximum (0 if empty)."""
+        """Upper edge of the bin holding the q-quantile, capped at the maximum (0 if empty).
+
+        The last bin is open-ended, so a quantile that falls in it is reported as the maximum.
+        """
         if self.count == 0:
             return 0.0
         rank = max(1, math.ceil(q * self.count - 1e-9))
         running = 0
+        last = len(self.bins) - 1
         for b, n in enumerate(self.bins):
             running += n
             if running >= rank:
-                return min(float(b + 1), self.max_us)
+                return self.max_us if b == last else min(float(b + 1), self.max_us)
         return self.max_us
 
     @property
@@ -118,7 +122,7 @@ def timing_stats(
 ) -> TimingStats:
     """The TimingStats of a window from its histograms and counters."""
     return TimingStats(
-        clock=clock,  # type: ignore[arg-type]
+        clock=clock,
         ticks=ticks,
         lateness_p50_us=lateness.quantile_us(0.5),
         lateness_p99_us=lateness.quantile_us(0.99),

@@ -1,6 +1,6 @@
 """The reduced-order Ahmed-body plant (sim_plant_model.md), in numba; numpy, numba and pydantic only."""
 
-from sim_plant._jit import plant_jit
+from sim_plant._jit import keep_alive, plant_jit
 from sim_plant.config import PlantCatalog, PlantConfig, load_plant_config
 from sim_plant.energetics import energetics
 from sim_plant.model import plant_run, plant_step
@@ -17,6 +17,7 @@ __all__ = [
     "WindowMeans",
     "energetics",
     "evaluate_pattern",
+    "keep_alive",
     "load_plant_config",
     "new_arrays",
     "plant_jit",

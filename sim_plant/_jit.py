@@ -25,3 +25,14 @@ def plant_jit_inline(function: F) -> F:
     their body, so they are inlined at the numba level instead.
     """
     return numba.njit(inline="always", **JIT_OPTIONS)(function)  # type: ignore[no-any-return]
+
+
+@numba.njit(**JIT_OPTIONS)
+def keep_alive(*arrays):  # type: ignore[no-untyped-def]
+    """Last use of a kernel's array arguments (a no-op once compiled).
+
+    numba releases each array variable after its last use; when that falls inside a branch
+    its reference-count pruning cannot pair the release with the acquire at entry and
+    leaves an atomic incref/decref call per argument and per call (~90 ns per plant step
+    with 9 arrays). Using every argument in the exit block lets the pass remove them all.
+    """

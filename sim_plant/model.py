@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sim_plant import layout as L
-from sim_plant._jit import plant_jit, plant_jit_inline
+from sim_plant._jit import keep_alive, plant_jit, plant_jit_inline
 from sim_plant.rng import LANE_MASK, XORSHIFT_MULTIPLIER, xorshift_next
 
 _S16 = np.uint64(16)
@@ -428,6 +428,7 @@ def plant_step(
     diag[L.D_YOUT] = y_out
     diag[L.D_MEAN_CP] = mean_cp / 16.0
     diag[L.D_YW] = yw
+    keep_alive(pf, shapes, table, xf, xi, rng, u, y, diag)
 
 
 @plant_jit
@@ -454,3 +455,4 @@ def plant_run(
             cp_out[k, i] = y[i]
         for j in range(L.N_DIAG):
             diag_out[k, j] = diag[j]
+    keep_alive(pf, shapes, table, xf, xi, rng, commands, cp_out, diag_out, u, y, diag)

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sim_plant import layout as L
-from sim_plant._jit import plant_jit
+from sim_plant._jit import keep_alive, plant_jit
 from sim_plant.config import N_EDGES, N_TAPS, PlantConfig
 from sim_plant.model import plant_step
 from sim_plant.plant import new_arrays
@@ -148,6 +148,7 @@ def run_pattern(
             acc[A_TICKS] += 1.0
             for i in range(16):
                 acc[A_TAPS + i] += y[i]
+    keep_alive(pf, shapes, table, xf, xi, rng, pattern, acc, u, latch, y, diag, previous)
 
 
 @dataclass(frozen=True)

@@ -4,9 +4,10 @@ Laws are spread over the loops, ``depth`` queued on each so the rig never waits 
 learner. A baseline goes to every loop (each divides its J by its own baseline); the
 first loop's result is the campaign's, the others travel as companions. A loop that goes
 silent is marked down and its queued work is sent again (to another loop, or to it once
-it is back); the campaign waits while no loop is up. Evaluation ids carry the campaign
-and the evaluation index, so results a loop kept for a learner that died are claimed
-after a restart instead of being run again.
+it is back); the campaign waits while no loop is up. A loop that comes back without a
+baseline measures one before any law (kept as a companion of its next result).
+Evaluation ids carry the campaign and the evaluation index, so results a loop kept for a
+learner that died are claimed after a restart instead of being run again.
 """
 
 from __future__ import annotations
@@ -25,12 +26,15 @@ from learner.errors import EvaluatorError
 from learner.evaluators.base import Completed, EvaluationTask
 from learner.logs import get_logger
 from learner.traces import TraceBlob, encode_trace
+from protocol.constants import SAMPLE_RATE_HZ
 from protocol.inputs import InputKind, parse_input
 from protocol.results import EvaluationResult
 
 RECONNECT_EVERY_S = 2.0
 SILENCE_PROBE_S = 3.0
 WARN_EVERY_S = 30.0
+RETRYABLE = ("queue_full", "no_baseline", "fault", "duplicate_eval_id")
+"""Rejections after which a law is queued again (the loop is busy, lost its baseline or is in FAULT)."""
 
 
 def eval_id(campaign_id: str, index: int, attempt: int) -> str:
@@ -47,6 +51,11 @@ def parse_eval_id(text: str, campaign_id: str) -> int | None:
     return int(index) if index.isdigit() and attempt.isdigit() else None
 
 
+def rebaseline_id(campaign_id: str, count: int) -> str:
+    """The id of a baseline the evaluator itself asks of a loop that came back without one."""
+    return f"c{campaign_id[:12]}-b{count}"
+
+
 @dataclass
 class _Loop:
     """One loop endpoint: its client when up, and what it is running for us."""
@@ -59,6 +68,9 @@ class _Loop:
     next_retry_s: float = 0.0
     probe_after_s: float = SILENCE_PROBE_S
     depth: int = 1
+    needs_baseline: bool = False
+    rebaselining: str | None = None
+    companions: list[tuple[str, Any]] = field(default_factory=list)
 
 
 @dataclass
@@ -67,7 +79,7 @@ class _Baseline:
 
     task: EvaluationTask
     waiting: set[str]
-    results: dict[str, tuple[Any, str]] = field(default_factory=dict)
+    results: dict[str, Any] = field(default_factory=dict)
 
 
 class LoopEvaluator:
@@ -87,9 +99,7 @@ class LoopEvaluator:
             raise EvaluatorError("give at least one --loop tcp://HOST:PORT")
         for endpoint in endpoints:
             if not endpoint.startswith(("tcp://", "ipc://", "inproc://")):
-                raise EvaluatorError(
-                    f"--loop {endpoint!r}: give a ZeroMQ address such as tcp://127.0.0.1:5560"
-                )
+                raise EvaluatorError(f"--loop {endpoint!r}: give a ZeroMQ address such as tcp://127.0.0.1:5560")
         self.loops = [_Loop(endpoint) for endpoint in dict.fromkeys(endpoints)]
         self.description = "loop " + ", ".join(loop.endpoint for loop in self.loops)
         self._connect_timeout_s = connect_timeout_s
@@ -100,16 +110,18 @@ class LoopEvaluator:
         self._attempts: dict[int, int] = {}
         self._tasks: dict[int, EvaluationTask] = {}
         self._baselines: dict[int, _Baseline] = {}
+        self._last_baseline: EvaluationTask | None = None
+        self._rebaselines = 0
         self._unacked: dict[int, list[tuple[_Loop, str]]] = {}
         self._ready: list[Completed] = []
-        self._adopted: dict[int, _Loop] = {}
+        self._adopted: set[int] = set()
         self._log = get_logger("lgpc.loop")
         self._last_warning = 0.0
 
     # ----- connection ----------------------------------------------------------------------
 
-    def bind(self, campaign_id: str, inputs: Sequence[str] = (), max_instructions: int = 0) -> None:
-        """Connect to every loop as this campaign's client; check the rig can run its laws."""
+    def bind(self, campaign_id: str, inputs: Sequence[str], max_instructions: int) -> None:
+        """Connect to every loop as this campaign's client; check each rig can run its laws."""
         self._campaign_id = campaign_id
         for loop in self.loops:
             self._connect(loop, self._connect_timeout_s)
@@ -132,27 +144,22 @@ class LoopEvaluator:
             raise EvaluatorError(f"loop {loop.endpoint} refused the learner: {exc.message}") from None
         except LoopClientError:
             client.close()
-            loop.up = False
-            loop.next_retry_s = time.monotonic() + RECONNECT_EVERY_S
+            loop.up, loop.next_retry_s = False, time.monotonic() + RECONNECT_EVERY_S
             return
         client.timeout_s = self._request_timeout_s
         loop.client, loop.welcome, loop.up = client, welcome, True
         loop.probe_after_s = max(SILENCE_PROBE_S, 3.0 * float(welcome.heartbeat_interval_s))
         loop.depth = max(1, min(self._depth, int(welcome.limits.queue_depth)))
+        loop.needs_baseline = welcome.baseline_id is None and self._last_baseline is not None
+        loop.rebaselining = None
         for pending in [welcome.running, *welcome.queued]:
             index = None if pending is None else parse_eval_id(pending, self._campaign_id)
             if index is not None:
-                self._adopted[index] = loop
+                self._adopted.add(index)
                 loop.outstanding[index] = str(pending)
-        self._log.info(
-            "loop_connected",
-            endpoint=loop.endpoint,
-            loop_id=welcome.loop_id,
-            state=welcome.state,
-            clock=welcome.clock,
-            adopted=len(loop.outstanding),
-            unacked=len(welcome.unacked),
-        )
+        self._log.info("loop_connected", endpoint=loop.endpoint, loop_id=welcome.loop_id, state=welcome.state,
+                       clock=welcome.clock, adopted=len(loop.outstanding), unacked=len(welcome.unacked),
+                       needs_baseline=loop.needs_baseline)
 
     def _check_rig(self, loop: _Loop, inputs: Sequence[str], max_instructions: int) -> None:
         welcome = loop.welcome
@@ -162,8 +169,7 @@ class LoopEvaluator:
             if binding.kind is not InputKind.HARMONIC and binding.sensor + 1 not in allowed:
                 raise EvaluatorError(
                     f"loop {loop.endpoint} lets laws read taps {sorted(allowed)}; "
-                    f"the campaign's input {name} "
-                    "reads another one"
+                    f"the campaign's input {name} reads another one"
                 )
         if max_instructions > welcome.limits.max_instructions:
             raise EvaluatorError(
@@ -179,7 +185,7 @@ class LoopEvaluator:
         requeued = sorted(loop.outstanding)
         loop.outstanding.clear()
         for index in reversed(requeued):
-            self._adopted.pop(index, None)
+            self._adopted.discard(index)
             if index in self._baselines:
                 self._baselines[index].waiting.discard(loop.endpoint)
             elif index in self._tasks:
@@ -192,9 +198,8 @@ class LoopEvaluator:
         """Queue tasks; adopted ones (still running on a loop after a restart) are not sent again."""
         for task in tasks:
             self._tasks[task.index] = task
-            if task.index in self._adopted:
-                continue
-            self._queue.append(task)
+            if task.index not in self._adopted:
+                self._queue.append(task)
         self._dispatch()
 
     def collect(self, timeout_s: float) -> list[Completed]:
@@ -244,7 +249,7 @@ class LoopEvaluator:
             loop.client.close()
             loop.client, loop.up = None, False
 
-    # ----- plumbing ------------------------------------------------------------------------
+    # ----- sending -------------------------------------------------------------------------
 
     def _reconnect(self) -> None:
         now = time.monotonic()
@@ -256,23 +261,22 @@ class LoopEvaluator:
         now = time.monotonic()
         if now - self._last_warning >= WARN_EVERY_S:
             self._last_warning = now
-            self._log.warning(
-                "no_loop_up",
-                waiting_tasks=len(self._tasks),
-                endpoints=[loop.endpoint for loop in self.loops],
-            )
+            self._log.warning("no_loop_up", waiting_tasks=len(self._tasks),
+                              endpoints=[loop.endpoint for loop in self.loops])
 
     def _dispatch(self) -> None:
-        from rt_loop.client import LoopClientError, LoopRejectedError
-
+        for loop in self.loops:
+            if loop.up and loop.needs_baseline and loop.rebaselining is None:
+                self._rebaseline(loop)
         while self._queue:
             task = self._queue[0]
             if task.kind == "baseline":
                 targets = [loop for loop in self.loops if loop.up]
-                if not targets or any(loop.outstanding for loop in targets):
+                if not targets or any(loop.outstanding or loop.rebaselining for loop in targets):
                     return
             else:
-                free = [loop for loop in self.loops if loop.up and len(loop.outstanding) < loop.depth]
+                free = [loop for loop in self.loops
+                        if loop.up and not loop.needs_baseline and len(loop.outstanding) < loop.depth]
                 if not free:
                     return
                 targets = [min(free, key=lambda loop: len(loop.outstanding))]
@@ -281,46 +285,65 @@ class LoopEvaluator:
             self._attempts[task.index] = attempt + 1
             name = eval_id(self._campaign_id, task.index, attempt)
             if task.kind == "baseline":
+                self._last_baseline = task
                 self._baselines[task.index] = _Baseline(task, {loop.endpoint for loop in targets})
             for loop in targets:
-                try:
-                    self._send(loop, task, name)
-                except LoopRejectedError as exc:
-                    if exc.code.value == "queue_full" and task.kind != "baseline":
-                        self._queue.appendleft(task)
-                        return
-                    if exc.code.value == "fault":
-                        self._mark_down(loop, f"FAULT: {exc.message} (reset the loop to continue)")
-                        self._queue.appendleft(task)
-                        return
-                    raise EvaluatorError(
-                        f"loop {loop.endpoint} rejected evaluation {task.index}: {exc}"
-                    ) from None
-                except LoopClientError as exc:
-                    self._mark_down(loop, f"submit failed: {exc}")
-                    if task.kind != "baseline":
-                        break
-                else:
-                    loop.outstanding[task.index] = name
+                if self._send(loop, task, name):
+                    continue
+                if task.kind != "baseline":
+                    return
+                self._baselines[task.index].waiting.discard(loop.endpoint)
 
-    def _send(self, loop: _Loop, task: EvaluationTask, name: str) -> None:
-        record = task.short_trace_samples > 0 or task.full_trace
+    def _send(self, loop: _Loop, task: EvaluationTask, name: str) -> bool:
+        """Send one task to one loop; False (task requeued or loop down) when it did not go."""
+        from rt_loop.client import LoopClientError, LoopRejectedError
+
+        try:
+            if task.kind == "baseline":
+                self._send_baseline(loop, task, name)
+            else:
+                timeline = task.timeline
+                loop.client.submit(task.law, settle_s=timeline.settle_s, window_s=timeline.window_s,
+                                   record_trace=task.short_trace_samples > 0 or task.full_trace, eval_id=name)
+        except LoopRejectedError as exc:
+            code = exc.code.value
+            if code in RETRYABLE and task.kind != "baseline":
+                self._queue.appendleft(task)
+                if code == "no_baseline":
+                    loop.needs_baseline = True
+                if code == "fault":
+                    self._mark_down(loop, f"FAULT: {exc.message} (reset the loop to continue)")
+                return False
+            raise EvaluatorError(f"loop {loop.endpoint} rejected evaluation {task.index}: {exc}") from None
+        except LoopClientError as exc:
+            self._mark_down(loop, f"submit failed: {exc}")
+            if task.kind != "baseline":
+                self._queue.appendleft(task)
+            return False
+        loop.outstanding[task.index] = name
+        return True
+
+    def _send_baseline(self, loop: _Loop, task: EvaluationTask, name: str) -> None:
         timeline = task.timeline
-        if task.kind == "baseline":
-            loop.client.baseline(
-                timeline.baseline_window_s,
-                settle_s=timeline.settle_s,
-                trace_s=max(task.short_trace_samples / 2000.0, 0.0),
-                eval_id=name,
-            )
-        else:
-            loop.client.submit(
-                task.law,
-                settle_s=timeline.settle_s,
-                window_s=timeline.window_s,
-                record_trace=record,
-                eval_id=name,
-            )
+        loop.client.baseline(timeline.baseline_window_s, settle_s=timeline.settle_s,
+                             trace_s=task.short_trace_samples / SAMPLE_RATE_HZ, eval_id=name)
+        loop.needs_baseline = False
+
+    def _rebaseline(self, loop: _Loop) -> None:
+        from rt_loop.client import LoopClientError
+
+        assert self._last_baseline is not None
+        self._rebaselines += 1
+        name = rebaseline_id(self._campaign_id, self._rebaselines)
+        try:
+            self._send_baseline(loop, self._last_baseline, name)
+        except LoopClientError as exc:
+            self._mark_down(loop, f"baseline failed: {exc}")
+            return
+        loop.needs_baseline, loop.rebaselining = False, name
+        self._log.info("loop_rebaseline", endpoint=loop.endpoint, eval_id=name)
+
+    # ----- receiving -----------------------------------------------------------------------
 
     def _poll(self, loop: _Loop, timeout_s: float) -> None:
         from protocol.messages import Rejected
@@ -333,8 +356,12 @@ class LoopEvaluator:
                     self._dropped(loop, message)
                 else:
                     self._result(loop, message)
+                if not loop.up:
+                    return
                 message = loop.client.poll(0.0)
-            if loop.outstanding and time.monotonic() - loop.client.last_heard_s > loop.probe_after_s:
+            if (loop.outstanding or loop.rebaselining) and (
+                time.monotonic() - loop.client.last_heard_s > loop.probe_after_s
+            ):
                 loop.client.status()
             if loop.client.lease_lost:
                 self._mark_down(loop, "the loop gave the lease to another client")
@@ -343,58 +370,69 @@ class LoopEvaluator:
 
     def _dropped(self, loop: _Loop, notice: Any) -> None:
         index = parse_eval_id(notice.eval_id or "", self._campaign_id)
+        if notice.eval_id is not None and notice.eval_id == loop.rebaselining:
+            loop.rebaselining, loop.needs_baseline = None, True
+            return
         if index is None or index not in loop.outstanding:
             return
         del loop.outstanding[index]
-        self._log.warning(
-            "evaluation_dropped",
-            endpoint=loop.endpoint,
-            index=index,
-            code=str(notice.code),
-            message=notice.message,
-        )
-        if notice.code.value == "fault":
-            self._mark_down(loop, f"FAULT: {notice.message} (reset the loop to continue)")
+        self._log.warning("evaluation_dropped", endpoint=loop.endpoint, index=index,
+                          code=notice.code.value, message=notice.message)
         if index in self._baselines:
             self._baselines[index].waiting.discard(loop.endpoint)
         elif index in self._tasks:
             self._queue.appendleft(self._tasks[index])
+        if notice.code.value == "fault":
+            self._mark_down(loop, f"FAULT: {notice.message} (reset the loop to continue)")
 
     def _result(self, loop: _Loop, message: Any) -> None:
+        if message.eval_id.startswith(f"c{self._campaign_id[:12]}-b"):
+            loop.companions.append((message.result_id, message.result))
+            if message.eval_id == loop.rebaselining:
+                loop.rebaselining = None
+            return
         index = parse_eval_id(message.eval_id, self._campaign_id)
         if index is None:
             loop.client.ack(message.result_id)
             return
         loop.outstanding.pop(index, None)
-        self._adopted.pop(index, None)
+        self._adopted.discard(index)
         self._unacked.setdefault(index, []).append((loop, message.result_id))
         baseline = self._baselines.get(index)
         if baseline is not None:
-            baseline.results[loop.endpoint] = (message, loop.endpoint)
+            baseline.results[loop.endpoint] = message
             baseline.waiting.discard(loop.endpoint)
             return
         task = self._tasks.pop(index, None)
         short, full = (None, None) if task is None else _law_traces(message.result, task)
-        self._ready.append(Completed(index, message.result, short, full, loop.endpoint))
+        companions = self._take_companions(loop, index)
+        self._ready.append(Completed(index, message.result, short, full, loop.endpoint, companions))
+
+    def _take_companions(self, loop: _Loop, index: int) -> tuple[tuple[str, EvaluationResult], ...]:
+        """Baselines this loop measured on its own since its last delivered result."""
+        taken = tuple((loop.endpoint, result) for _, result in loop.companions)
+        self._unacked.setdefault(index, []).extend((loop, result_id) for result_id, _ in loop.companions)
+        loop.companions.clear()
+        return taken
 
     def _finish_baselines(self) -> None:
         for index, baseline in list(self._baselines.items()):
             if baseline.waiting:
                 continue
+            del self._baselines[index]
             if not baseline.results:
                 self._queue.appendleft(baseline.task)
-                del self._baselines[index]
                 continue
-            order = [loop.endpoint for loop in self.loops if loop.endpoint in baseline.results]
-            first, source = baseline.results[order[0]]
-            companions = tuple((name, baseline.results[name][0].result) for name in order[1:])
+            order = [loop for loop in self.loops if loop.endpoint in baseline.results]
+            first = baseline.results[order[0].endpoint]
+            companions = tuple((loop.endpoint, baseline.results[loop.endpoint].result) for loop in order[1:])
             trace = None
             if first.unforced_cp is not None:
                 payload = first.unforced_cp
                 cp = np.frombuffer(payload.data, dtype=np.float32).reshape(payload.shape).T
                 trace = encode_trace(cp, None, 0, baseline.task.trace_compression)
-            self._ready.append(Completed(index, first.result, trace, None, source, companions))
-            del self._baselines[index]
+            companions = self._take_companions(order[0], index) + companions
+            self._ready.append(Completed(index, first.result, trace, None, order[0].endpoint, companions))
             self._tasks.pop(index, None)
 
 
@@ -407,6 +445,8 @@ def _law_traces(result: EvaluationResult, task: EvaluationTask) -> tuple[TraceBl
     with h5py.File(result.trace_ref, "r") as handle:
         start = int(handle.attrs.get("window_start", 0))
         count = int(handle.attrs.get("window_samples", handle["cp"].shape[1] - start))
+        if not task.full_trace:
+            count = min(count, task.short_trace_samples)
         cp = np.asarray(handle["cp"][:, start : start + count], dtype=np.float32).T
         commands = np.asarray(handle["commands"][:, start : start + count], dtype=np.uint8).T
     level = task.trace_compression

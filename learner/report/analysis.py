@@ -22,20 +22,28 @@ from learner.report.mds import (
     percentile_rank,
     squared_distances,
 )
-from learner.report.spectra import dominant_frequency, duty_cycle, one_period, psd
+from learner.report.spectra import dominant_frequency, duty_cycle, period_start, psd
 from learner.report.sweep import SweepCase, best_case
-from protocol.constants import N_SENSORS, SAMPLE_RATE_HZ
+from protocol.constants import N_SENSORS, SAMPLE_RATE_HZ, strouhal
 
 TOP_ACTUATIONS = 4
 """Distinct actuations of the last generation shown (the paper's b^1..b^4)."""
+MAX_EQUIVALENTS_SHOWN = 5
+"""Expressions listed per group of laws with identical commands (the rest are counted)."""
 MAX_PERIOD_SAMPLES = 400
 """Longest 'one period' drawn (0.2 s); longer common periods are cut there."""
-MAX_MAP_LAWS = 300
-"""Distinct laws in the map at most (the command term costs laws^2 kernel runs of one short trace)."""
+MAX_MAP_LAWS = 250
+"""Distinct laws in the map at most, the paper's N (laws^2 kernel runs over a short trace)."""
 SYMMETRY_SENSORS = (0, 1, 2, 3)
 """s1..s4, the taps on the symmetry line y = 0, top to bottom."""
-ENERGETIC_KEYS = ("c_mu", "drag_coefficient", "drag_coefficient_unforced", "delta_drag_coefficient",
-                  "actuation_efficiency", "power_saving")
+ENERGETIC_KEYS = (
+    "c_mu",
+    "drag_coefficient",
+    "drag_coefficient_unforced",
+    "delta_drag_coefficient",
+    "actuation_efficiency",
+    "power_saving",
+)
 
 
 def law_expression(info: LawInfo) -> str:
@@ -92,11 +100,17 @@ def learning(data: CampaignData) -> Learning:
         members = data.generation(g)
         evaluated = [m for m in members if m.evaluated]
         best = members[0] if members and members[0].evaluated else None
-        rows.append(GenerationLearning(
-            g, np.array([m.rank for m in evaluated], dtype=np.int64), np.array([m.cost for m in evaluated]),
-            len(members) - len(evaluated), None if best is None else best.cost,
-            None if best is None else best.cost_std, 0 if best is None else best.n_evaluations,
-        ))
+        rows.append(
+            GenerationLearning(
+                g,
+                np.array([m.rank for m in evaluated], dtype=np.int64),
+                np.array([m.cost for m in evaluated]),
+                len(members) - len(evaluated),
+                None if best is None else best.cost,
+                None if best is None else best.cost_std,
+                0 if best is None else best.n_evaluations,
+            )
+        )
     counts: dict[int, Counter[str]] = {}
     rig: dict[int, float] = {}
     for e in data.evaluations:
@@ -116,6 +130,8 @@ class BestLaw:
     law_hash: str
     expression: str
     equivalents: list[str]
+    """Expressions of other laws with the same commands (the first MAX_EQUIVALENTS_SHOWN)."""
+    n_equivalents: int
     rank: int
     cost: float
     cost_std: float | None
@@ -128,7 +144,8 @@ class BestLaw:
     dominant_hz: float | None
     duty: float
     period_samples: int
-    period_command: NDArray[np.float64]
+    period_lines: NDArray[np.float64]
+    """One period of each driven line (period x 1, or period x 4 for independent edges)."""
     energetics: dict[str, float] = field(default_factory=dict)
 
 
@@ -205,7 +222,7 @@ def best_laws(data: CampaignData, generator: CommandGenerator, top: int = TOP_AC
         if match is None:
             match = next((g for g in groups if g[0].merge_key == member.merge_key), None)
         if match is not None:
-            match[1].append(law_expression(info))
+            match[1].append(member.law_hash)
             continue
         if len(groups) < top:
             groups.append((member, [], signature))
@@ -218,44 +235,75 @@ def best_laws(data: CampaignData, generator: CommandGenerator, top: int = TOP_AC
             lines = trace.lines
             source = f"recorded ({trace.kind} trace of evaluation {trace.eval_idx})"
         elif common is not None:
-            lines = generator.lines(info.law, common.cp, common.k0)[comparison_start(common.n_samples):]
+            lines = generator.lines(info.law, common.cp, common.k0)[comparison_start(common.n_samples) :]
             source = f"regenerated on the sensor trace of evaluation {common.eval_idx}"
         else:
             continue
         u = command_signal(lines, info.law.n_outputs)
         f, s = psd(u)
         dominant = dominant_frequency(f, s)
-        period = _period(info, dominant)
-        found.append(BestLaw(
-            label=f"b{place + 1}", law_hash=member.law_hash, expression=law_expression(info),
-            equivalents=equivalents, rank=member.rank, cost=member.cost, cost_std=member.cost_std,
-            n_evaluations=member.n_evaluations, harmonic_only=info.reads_only_harmonics, command=u,
-            command_source=source, frequency_hz=f, spectrum=s, dominant_hz=dominant, duty=duty_cycle(u),
-            period_samples=period, period_command=one_period(u, min(period, u.size), comparison_start(u.size)),
-            energetics=_mean_energetics(data, member.law_hash),
-        ))
+        period = min(_period(info, dominant), u.size)
+        first = period_start(u, period, comparison_start(u.size))
+        driven = lines[first : first + period, : driven_lines(info.law.n_outputs)].astype(np.float64)
+        found.append(
+            BestLaw(
+                label=f"b{place + 1}",
+                law_hash=member.law_hash,
+                expression=law_expression(info),
+                equivalents=[law_expression(data.laws[h]) for h in equivalents[:MAX_EQUIVALENTS_SHOWN]],
+                n_equivalents=len(equivalents),
+                rank=member.rank,
+                cost=member.cost,
+                cost_std=member.cost_std,
+                n_evaluations=member.n_evaluations,
+                harmonic_only=info.reads_only_harmonics,
+                command=u,
+                command_source=source,
+                frequency_hz=f,
+                spectrum=s,
+                dominant_hz=dominant,
+                duty=duty_cycle(u),
+                period_samples=period,
+                period_lines=driven,
+                energetics=_mean_energetics(data, member.law_hash),
+            )
+        )
     return found
 
 
 def reference(data: CampaignData, sweep: list[SweepCase] | None) -> Reference | None:
     """b*: the best case of the sweep when one is given, else the best periodic-forcing law of the store."""
-    cd_unforced = next((float(e.result.diagnostics["drag_coefficient_unforced"]) for e in data.evaluations
-                        if "drag_coefficient_unforced" in e.result.diagnostics), None)
-    if sweep:
-        case = best_case(sweep)
-        command = case.pattern(max(SAMPLE_RATE_HZ, 20 * case.period))
-        energy: dict[str, float] = {"j": case.j_mean, "c_mu": case.c_mu_mean}
-        if case.drag_coefficient is not None:
-            energy["drag_coefficient"] = case.drag_coefficient
-            if cd_unforced is not None:
-                energy["drag_coefficient_unforced"] = cd_unforced
-                energy["delta_drag_coefficient"] = cd_unforced - case.drag_coefficient
-        if case.actuation_efficiency is not None:
-            energy["actuation_efficiency"] = case.actuation_efficiency
-        if case.power_saving is not None:
-            energy["power_saving"] = case.power_saving
-        f, s = psd(command)
-        return Reference(f"b* ({case.label})", case.j_mean, "sweep CSV", command, energy, f, s)
+    return _sweep_reference(data, sweep) if sweep else _store_reference(data)
+
+
+def _sweep_reference(data: CampaignData, sweep: list[SweepCase]) -> Reference:
+    """The sweep's best case; its drag change needs the unforced C_D the store's evaluations report."""
+    cd_unforced = next(
+        (
+            float(e.result.diagnostics["drag_coefficient_unforced"])
+            for e in data.evaluations
+            if "drag_coefficient_unforced" in e.result.diagnostics
+        ),
+        None,
+    )
+    case = best_case(sweep)
+    command = case.pattern(max(SAMPLE_RATE_HZ, 20 * case.period))
+    energy: dict[str, float] = {"j": case.j_mean, "c_mu": case.c_mu_mean}
+    if case.drag_coefficient is not None:
+        energy["drag_coefficient"] = case.drag_coefficient
+        if cd_unforced is not None:
+            energy["drag_coefficient_unforced"] = cd_unforced
+            energy["delta_drag_coefficient"] = cd_unforced - case.drag_coefficient
+    if case.actuation_efficiency is not None:
+        energy["actuation_efficiency"] = case.actuation_efficiency
+    if case.power_saving is not None:
+        energy["power_saving"] = case.power_saving
+    f, s = psd(command)
+    return Reference(f"b* ({case.label})", case.j_mean, "sweep CSV", command, energy, f, s)
+
+
+def _store_reference(data: CampaignData) -> Reference | None:
+    """The periodic-forcing law (operator 'periodic') of lowest mean J among this campaign's evaluations."""
     periodic = {ind.law_hash for ind in data.individuals if ind.operator == "periodic"}
     best: tuple[float, str] | None = None
     for law_hash in sorted(periodic):
@@ -265,20 +313,18 @@ def reference(data: CampaignData, sweep: list[SweepCase] | None) -> Reference | 
     if best is None:
         return None
     info = data.laws[best[1]]
+    energy = _mean_energetics(data, best[1])
+    source = "periodic-forcing laws of this campaign"
     trace = _law_trace(data, best[1])
-    command = None
-    f = s = None
+    if trace is None or trace.lines is None:
+        return Reference(f"b* ({law_expression(info)})", best[0], source, None, energy)
+    command = command_signal(trace.lines, info.law.n_outputs)
+    f, s = psd(command)
+    dominant = dominant_frequency(f, s)
     label = f"b* ({law_expression(info)})"
-    if trace is not None and trace.lines is not None:
-        command = command_signal(trace.lines, info.law.n_outputs)
-        f, s = psd(command)
-        dominant = dominant_frequency(f, s)
-        if dominant is not None:
-            from protocol.constants import strouhal
-
-            label = f"b* (periodic St_H {strouhal(dominant):.2f}, DC {100 * duty_cycle(command):.0f} %)"
-    return Reference(label, best[0], "periodic-forcing laws of this campaign", command,
-                     _mean_energetics(data, best[1]), f, s)
+    if dominant is not None:
+        label = f"b* (periodic St_H {strouhal(dominant):.2f}, DC {100 * duty_cycle(command):.0f} %)"
+    return Reference(label, best[0], source, command, energy, f, s)
 
 
 # ----- inputs ------------------------------------------------------------------------------
@@ -297,7 +343,8 @@ def input_usage(data: CampaignData) -> InputUsage:
     """Shares over every individual of a generation; costs over its evaluated individuals."""
     population = {g: [data.laws[m.law_hash].law for m in data.generation(g)] for g in data.generations}
     evaluated = {
-        g: [(data.laws[m.law_hash].law, m.cost) for m in data.generation(g) if m.evaluated] for g in data.generations
+        g: [(data.laws[m.law_hash].law, m.cost) for m in data.generation(g) if m.evaluated]
+        for g in data.generations
     }
     inputs = data.inputs or sorted({n for info in data.laws.values() for n in info.inputs_read})
     return InputUsage(inputs, input_shares(population, inputs), costs_by_input(evaluated, inputs))
@@ -350,8 +397,10 @@ def law_map(data: CampaignData, generator: CommandGenerator, max_laws: int = MAX
     hashes = list(dict.fromkeys(p.law_hash for p in points))
     row = {h: i for i, h in enumerate(hashes)}
     term = command_term(
-        [data.laws[h].law for h in hashes], [traces[h] for h in hashes],
-        [data.laws[h].reads_only_harmonics for h in hashes], generator,
+        [data.laws[h].law for h in hashes],
+        [traces[h] for h in hashes],
+        [data.laws[h].reads_only_harmonics for h in hashes],
+        generator,
     )
     index = np.array([row[p.law_hash] for p in points])
     command = term[np.ix_(index, index)]
@@ -361,9 +410,16 @@ def law_map(data: CampaignData, generator: CommandGenerator, max_laws: int = MAX
     scaling = classical_mds(np.sqrt(np.clip(d2, 0.0, None)), 2)
     clusters = cluster(scaling.coordinates, costs, DEFAULT_CLUSTERS)
     return LawMap(
-        coordinates=scaling.coordinates, costs=costs, generations=np.array([p.generation for p in points]),
-        percentile=percentile_rank(costs), clusters=clusters, alpha=alpha, quality=scaling.quality,
-        n_distinct_laws=len(hashes), left_out=left_out, best_point=int(np.argmin(costs)),
+        coordinates=scaling.coordinates,
+        costs=costs,
+        generations=np.array([p.generation for p in points]),
+        percentile=percentile_rank(costs),
+        clusters=clusters,
+        alpha=alpha,
+        quality=scaling.quality,
+        n_distinct_laws=len(hashes),
+        left_out=left_out,
+        best_point=int(np.argmin(costs)),
     )
 
 
@@ -393,7 +449,9 @@ def sensor_segment(n_samples: int) -> int:
     return int(min(n_samples, 2000, max(256, n_samples // 4)))
 
 
-def sensor_response(data: CampaignData, best: BestLaw | None, generator: CommandGenerator) -> SensorResponse | None:
+def sensor_response(
+    data: CampaignData, best: BestLaw | None, generator: CommandGenerator
+) -> SensorResponse | None:
     """None when the best law or an unforced trace is missing."""
     from learner.report.spectra import coherence_amplitude
 
@@ -422,7 +480,15 @@ def sensor_response(data: CampaignData, best: BestLaw | None, generator: Command
         forced.append(s_f)
         coherent.append(c)
     return SensorResponse(
-        label=best.label, baseline_idx=baseline.eval_idx, forced_idx=trace.eval_idx, forced_kind=trace.kind,
-        frequency_hz=f_f, unforced=unforced, unforced_frequency_hz=f_u, forced=forced,
-        coherence_frequency_hz=f_c, coherence=coherent, dominant_hz=best.dominant_hz,
+        label=best.label,
+        baseline_idx=baseline.eval_idx,
+        forced_idx=trace.eval_idx,
+        forced_kind=trace.kind,
+        frequency_hz=f_f,
+        unforced=unforced,
+        unforced_frequency_hz=f_u,
+        forced=forced,
+        coherence_frequency_hz=f_c,
+        coherence=coherent,
+        dominant_hz=best.dominant_hz,
     )

@@ -29,7 +29,7 @@ EVALUATED = "evaluated"
 
 @dataclass(frozen=True)
 class Trace:
-    """A stored sensor trace: Cp (N x 16, float64), the valve lines applied (N x 4) and the law's k at row 0."""
+    """A stored sensor trace: Cp (N x 16, float64), the valve lines applied (N x 4), the law's k at row 0."""
 
     eval_idx: int
     kind: str
@@ -162,8 +162,13 @@ class CampaignData:
         lines = blob.commands_array()
         evaluation = self.evaluation(eval_idx)
         settle = evaluation.result.settle_s if evaluation is not None else 0.0
-        return Trace(eval_idx, kind, cp, None if lines is None else np.ascontiguousarray(lines),
-                     int(round(settle * SAMPLE_RATE_HZ)))
+        return Trace(
+            eval_idx,
+            kind,
+            cp,
+            None if lines is None else np.ascontiguousarray(lines),
+            round(settle * SAMPLE_RATE_HZ),
+        )
 
     def evaluation(self, idx: int) -> Evaluation | None:
         """The evaluation of index ``idx``."""
@@ -186,7 +191,9 @@ class CampaignData:
             idx = self.baselines_by_generation.get(generation)
             if idx is not None and (idx, "short") in self.trace_index:
                 return idx
-        found = [e.idx for e in self.evaluations if e.kind == "baseline" and (e.idx, "short") in self.trace_index]
+        found = [
+            e.idx for e in self.evaluations if e.kind == "baseline" and (e.idx, "short") in self.trace_index
+        ]
         return found[-1] if found else None
 
     def close(self) -> None:
@@ -205,41 +212,63 @@ def load_campaign(store_path: str | Path) -> CampaignData:
         config = json.loads(meta.get("config_json", "{}"))
         laws = {
             row["law_hash"]: LawInfo(
-                row["law_hash"], LawSpec.model_validate_json(row["effective_json"]),
-                bool(row["reads_only_harmonics"]), row["exact_expression"], row["simplified_expression"],
+                row["law_hash"],
+                LawSpec.model_validate_json(row["effective_json"]),
+                bool(row["reads_only_harmonics"]),
+                row["exact_expression"],
+                row["simplified_expression"],
                 int(row["first_generation"]),
             )
             for row in store.query(
-                "SELECT law_hash, effective_json, reads_only_harmonics, exact_expression, simplified_expression,"
+                "SELECT law_hash, effective_json, reads_only_harmonics, exact_expression,"
+                " simplified_expression,"
                 " first_generation FROM laws"
             )
         }
         individuals = [
             Individual(
-                int(row["generation"]), int(row["position"]), row["law_hash"], row["merge_key"], row["operator"],
-                row["preeval"], int(row["rank"]), float(row["cost"]),
-                None if row["cost_std"] is None else float(row["cost_std"]), int(row["n_evaluations"]), row["status"],
+                int(row["generation"]),
+                int(row["position"]),
+                row["law_hash"],
+                row["merge_key"],
+                row["operator"],
+                row["preeval"],
+                int(row["rank"]),
+                float(row["cost"]),
+                None if row["cost_std"] is None else float(row["cost_std"]),
+                int(row["n_evaluations"]),
+                row["status"],
             )
             for row in store.query(
-                "SELECT i.generation, i.position, i.law_hash, i.merge_key, i.operator, i.preeval, r.rank, r.cost,"
+                "SELECT i.generation, i.position, i.law_hash, i.merge_key, i.operator, i.preeval,"
+                " r.rank, r.cost,"
                 " r.cost_std, r.n_evaluations, r.status FROM individuals i JOIN rankings r"
                 " ON r.generation = i.generation AND r.position = i.position ORDER BY i.generation, r.rank"
             )
         ]
         evaluations = [
             Evaluation(
-                int(row["idx"]), row["kind"], row["purpose"], int(row["generation"]), row["law_hash"],
-                row["merge_key"], None if row["j"] is None else float(row["j"]), bool(row["valid"]),
+                int(row["idx"]),
+                row["kind"],
+                row["purpose"],
+                int(row["generation"]),
+                row["law_hash"],
+                row["merge_key"],
+                None if row["j"] is None else float(row["j"]),
+                bool(row["valid"]),
                 EvaluationResult.model_validate_json(row["result_json"]),
             )
             for row in store.query(
-                "SELECT idx, kind, purpose, generation, law_hash, merge_key, j, valid, result_json FROM evaluations"
+                "SELECT idx, kind, purpose, generation, law_hash, merge_key, j, valid, result_json"
+                " FROM evaluations"
                 " ORDER BY idx"
             )
         ]
         baselines = {
             int(row["generation"]): int(row["baseline_idx"])
-            for row in store.query("SELECT generation, baseline_idx FROM generations WHERE baseline_idx IS NOT NULL")
+            for row in store.query(
+                "SELECT generation, baseline_idx FROM generations WHERE baseline_idx IS NOT NULL"
+            )
         }
         stops = store.query("SELECT reason FROM stops ORDER BY generation DESC LIMIT 1")
         trace_index = {
@@ -255,9 +284,18 @@ def load_campaign(store_path: str | Path) -> CampaignData:
     missing = {ind.law_hash for ind in individuals} - set(laws)
     if missing:
         store.close()
-        raise StoreError(f"{str(path)!r} has individuals whose laws are missing from its laws table: {sorted(missing)[:3]}")
+        raise StoreError(
+            f"{str(path)!r} has individuals whose laws are missing from its laws table: {sorted(missing)[:3]}"
+        )
     return CampaignData(
-        path=path, meta=meta, config=config, laws=laws, individuals=individuals, evaluations=evaluations,
-        baselines_by_generation=baselines, stop_reason=stops[0]["reason"] if stops else None,
-        trace_index=trace_index, _store=store,
+        path=path,
+        meta=meta,
+        config=config,
+        laws=laws,
+        individuals=individuals,
+        evaluations=evaluations,
+        baselines_by_generation=baselines,
+        stop_reason=stops[0]["reason"] if stops else None,
+        trace_index=trace_index,
+        _store=store,
     )

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from learner.report.analysis import BestLaw, Learning, LawMap, Reference, SensorResponse
+from learner.report.analysis import BestLaw, LawMap, Learning, Reference, SensorResponse
 from learner.report.mds import voronoi_cells
 from learner.report.sweep import SweepCase, best_case
 from protocol.constants import BODY_HEIGHT_M, SAMPLE_RATE_HZ, U_INF_M_S, strouhal
@@ -90,7 +90,7 @@ def _generation_colours(generations: Sequence[int]) -> dict[int, Any]:
 
 
 def plot_learning(learn: Learning, path: Path, reference_j: float | None = None) -> Path:
-    """(a) J by rank per generation, (b) best J per generation with its spread, (c) evaluations and rig time."""
+    """(a) J by rank per generation, (b) best J per generation and its spread, (c) evaluations, rig time."""
     plt = _pyplot()
     fig, (ax_a, ax_b, ax_c) = plt.subplots(1, 3, figsize=(16, 5), constrained_layout=True)
     colours = _generation_colours([g.generation for g in learn.generations])
@@ -98,8 +98,15 @@ def plot_learning(learn: Learning, path: Path, reference_j: float | None = None)
         if g.costs.size == 0:
             continue
         note = f", {g.n_penalized} penalised not shown" if g.n_penalized else ""
-        ax_a.plot(g.ranks, g.costs, marker="o", markersize=3, linewidth=1, color=colours[g.generation],
-                  label=f"n = {g.generation}{note}")
+        ax_a.plot(
+            g.ranks,
+            g.costs,
+            marker="o",
+            markersize=3,
+            linewidth=1,
+            color=colours[g.generation],
+            label=f"n = {g.generation}{note}",
+        )
     ax_a.set_yscale("log")
     _log_ticks(ax_a, np.concatenate([g.costs for g in learn.generations] or [np.zeros(0)]))
     ax_a.set_xlabel("rank m of the individual in its generation (–)")
@@ -109,14 +116,32 @@ def plot_learning(learn: Learning, path: Path, reference_j: float | None = None)
     if learn.generations:
         _legend_below(ax_a)
     shown = [g for g in learn.generations if g.best_cost is not None]
-    ax_b.errorbar([g.generation for g in shown], [g.best_cost for g in shown],
-                  yerr=[g.best_std or 0.0 for g in shown], marker="o", capsize=4, color="black",
-                  label="best individual (mean ± std of its evaluations)")
+    ax_b.errorbar(
+        [g.generation for g in shown],
+        [g.best_cost for g in shown],
+        yerr=[g.best_std or 0.0 for g in shown],
+        marker="o",
+        capsize=4,
+        color="black",
+        label="best individual (mean ± std of its evaluations)",
+    )
     for g in shown:
-        ax_b.annotate(f"{g.best_n}", (g.generation, g.best_cost), textcoords="offset points", xytext=(6, 4),
-                      fontsize=7, color="grey")
+        ax_b.annotate(
+            f"{g.best_n}",
+            (g.generation, g.best_cost),
+            textcoords="offset points",
+            xytext=(6, 4),
+            fontsize=7,
+            color="grey",
+        )
     if reference_j is not None:
-        ax_b.axhline(reference_j, color="red", linestyle="--", linewidth=1, label=f"J* periodic reference = {reference_j:.3f}")
+        ax_b.axhline(
+            reference_j,
+            color="red",
+            linestyle="--",
+            linewidth=1,
+            label=f"J* periodic reference = {reference_j:.3f}",
+        )
     ax_b.set_xlabel("generation n (–)")
     ax_b.set_ylabel("J of the best individual (–)")
     ax_b.set_title("(b) best J per generation (grey: its evaluations)", loc="left")
@@ -125,8 +150,10 @@ def plot_learning(learn: Learning, path: Path, reference_j: float | None = None)
     _legend_below(ax_b)
     gens = list(learn.evaluations_by_generation)
     bottom = np.zeros(len(gens))
-    purposes = sorted({p for c in learn.evaluations_by_generation.values() for p in c},
-                      key=lambda p: (PURPOSE_ORDER.index(p) if p in PURPOSE_ORDER else 99, p))
+    purposes = sorted(
+        {p for c in learn.evaluations_by_generation.values() for p in c},
+        key=lambda p: (PURPOSE_ORDER.index(p) if p in PURPOSE_ORDER else 99, p),
+    )
     cmap = plt.get_cmap("tab10")
     for i, purpose in enumerate(purposes):
         heights = np.array([learn.evaluations_by_generation[g].get(purpose, 0) for g in gens], dtype=float)
@@ -135,8 +162,10 @@ def plot_learning(learn: Learning, path: Path, reference_j: float | None = None)
     ax_c.set_xlabel("generation n (0: initial baseline) (–)")
     ax_c.set_ylabel("evaluations (count)")
     ax_c.set_xticks(gens)
-    ax_c.set_title(f"(c) {learn.total_evaluations} evaluations, {learn.total_rig_time_s / 60:.1f} min of rig time",
-                   loc="left")
+    ax_c.set_title(
+        f"(c) {learn.total_evaluations} evaluations, {learn.total_rig_time_s / 60:.1f} min of rig time",
+        loc="left",
+    )
     twin = ax_c.twinx()
     cumulative = np.cumsum([learn.rig_time_by_generation.get(g, 0.0) for g in gens]) / 60.0
     twin.plot(gens, cumulative, color="black", marker="s", markersize=4, label="rig time, cumulative")
@@ -152,34 +181,54 @@ def plot_best_laws(best: Sequence[BestLaw], ref: Reference | None, path: Path) -
     """Per distinct actuation (one row each): (a) PSD of its command beside b*'s, (b) one period of it."""
     plt = _pyplot()
     rows = max(len(best), 1)
-    fig, axes = plt.subplots(rows, 2, figsize=(15, 1.9 * rows + 1.6), constrained_layout=True, squeeze=False,
-                             gridspec_kw={"width_ratios": [2.2, 1]}, sharex="col")
+    edges = max((law.period_lines.shape[1] for law in best), default=1)
+    fig, axes = plt.subplots(
+        rows,
+        2,
+        figsize=(15, (1.9 if edges == 1 else 2.6) * rows + 1.6),
+        constrained_layout=True,
+        squeeze=False,
+        gridspec_kw={"width_ratios": [2.2, 1]},
+        sharex="col",
+    )
     cmap = plt.get_cmap("tab10")
     for i, law in enumerate(best):
         ax_a, ax_b = axes[i]
         if ref is not None and ref.spectrum is not None and ref.frequency_hz is not None:
-            ax_a.plot(strouhal(1.0) * ref.frequency_hz[1:], ref.spectrum[1:], color="0.55", linestyle="--",
-                      linewidth=0.9, label=f"{ref.label}, J* = {ref.j:.3f}")
-        ax_a.plot(strouhal(1.0) * law.frequency_hz[1:], law.spectrum[1:], color=cmap(i), linewidth=1.1,
-                  label=f"{law.label}: J = {law.cost:.3f}, dominant St_H {_st(law.dominant_hz)}, "
-                  f"DC {100 * law.duty:.1f} %")
+            ax_a.plot(
+                strouhal(1.0) * ref.frequency_hz[1:],
+                ref.spectrum[1:],
+                color="0.55",
+                linestyle="--",
+                linewidth=0.9,
+                label=f"{ref.label}, J* = {ref.j:.3f}",
+            )
+        ax_a.plot(
+            strouhal(1.0) * law.frequency_hz[1:],
+            law.spectrum[1:],
+            color=cmap(i),
+            linewidth=1.1,
+            label=f"{law.label}: J = {law.cost:.3f}, dominant St_H {_st(law.dominant_hz)}, "
+            f"DC {100 * law.duty:.1f} %",
+        )
         ax_a.set_yscale("log")
         ax_a.set_ylim(float(np.max(law.spectrum)) * 1e-6, float(np.max(law.spectrum)) * 20)
         ax_a.set_xlim(0, NYQUIST_ST)
         ax_a.set_ylabel(r"$S_b$ (1/Hz)")
         ax_a.grid(True, which="major", alpha=0.3)
         ax_a.legend(loc="upper right")
-        u = law.period_command
-        phase = np.arange(u.size + 1) / u.size
-        ax_b.step(phase, np.append(u, u[-1]), where="post", color=cmap(i), linewidth=1.4)
-        ax_b.fill_between(phase, np.append(u, u[-1]), step="post", color=cmap(i), alpha=0.25)
-        ax_b.set_ylim(-0.1, 1.25)
-        ax_b.set_yticks([0, 1], ["OFF", "ON"])
-        ax_b.set_xlim(0, 1)
+        _plot_period(ax_b, law.period_lines, cmap(i))
         period_ms = 1e3 * law.period_samples / SAMPLE_RATE_HZ
-        head = "(b) one period of each command\n" if i == 0 else ""
-        ax_b.set_title(f"{head}{law.label}: T = {period_ms:.1f} ms ({law.period_samples} samples)", loc="left",
-                       fontsize=9 if i else 11)
+        head = (
+            ("(b) one period of each command" + ("" if edges == 1 else ", edges stacked") + "\n")
+            if i == 0
+            else ""
+        )
+        ax_b.set_title(
+            f"{head}{law.label}: T = {period_ms:.1f} ms ({law.period_samples} samples)",
+            loc="left",
+            fontsize=9 if i else 11,
+        )
         ax_b.grid(True, axis="x", alpha=0.3)
     if best:
         _hz_axis(axes[0][0])
@@ -189,12 +238,40 @@ def plot_best_laws(best: Sequence[BestLaw], ref: Reference | None, path: Path) -
     return _save(fig, path)
 
 
+EDGE_NAMES = ("top", "bottom", "left", "right")
+
+
+def _plot_period(ax: Any, lines: Any, colour: Any) -> None:
+    """One period of the command (one line per driven edge, stacked) against the phase t / T."""
+    period, n_lines = lines.shape
+    phase = np.arange(period + 1) / period
+    ticks, names = [], []
+    for e in range(n_lines):
+        offset = 1.5 * (n_lines - 1 - e)
+        u = np.append(lines[:, e], lines[-1, e]) + offset
+        ax.step(phase, u, where="post", color=colour, linewidth=1.4)
+        ax.fill_between(phase, u, offset, step="post", color=colour, alpha=0.25)
+        if n_lines == 1:
+            ticks += [offset, offset + 1]
+            names += ["OFF", "ON"]
+        else:
+            ticks.append(offset + 0.5)
+            names.append(EDGE_NAMES[e])
+    ax.set_ylim(-0.1, 1.5 * (n_lines - 1) + 1.25)
+    ax.set_yticks(ticks, names)
+    ax.set_xlim(0, 1)
+
+
 def _st(frequency_hz: float | None) -> str:
     return "–" if frequency_hz is None else f"{strouhal(frequency_hz):.2f}"
 
 
-def plot_inputs(inputs: Sequence[str], shares: dict[int, dict[str, float]],
-                costs: dict[int, dict[str, list[float]]], path: Path) -> Path:
+def plot_inputs(
+    inputs: Sequence[str],
+    shares: dict[int, dict[str, float]],
+    costs: dict[int, dict[str, list[float]]],
+    path: Path,
+) -> Path:
     """(a) share of individuals whose effective law reads each input, per generation; (b) their J."""
     plt = _pyplot()
     width_in = max(10.0, 0.55 * len(inputs) + 4)
@@ -205,8 +282,13 @@ def plot_inputs(inputs: Sequence[str], shares: dict[int, dict[str, float]],
     bar = 0.8 / max(len(generations), 1)
     for i, g in enumerate(generations):
         offset = (i - (len(generations) - 1) / 2) * bar
-        ax_a.bar(x + offset, [100 * shares[g][name] for name in inputs], width=bar, color=colours[g],
-                 label=f"n = {g}")
+        ax_a.bar(
+            x + offset,
+            [100 * shares[g][name] for name in inputs],
+            width=bar,
+            color=colours[g],
+            label=f"n = {g}",
+        )
         for k, name in enumerate(inputs):
             js = costs.get(g, {}).get(name, [])
             if js:
@@ -214,8 +296,13 @@ def plot_inputs(inputs: Sequence[str], shares: dict[int, dict[str, float]],
     ax_a.set_ylabel("individuals reading the input (%)")
     ax_a.set_title("(a) share of the individuals whose effective law reads each input", loc="left")
     handles, labels = ax_a.get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside upper center", ncol=min(len(generations), 10),
-               title="generation (colours as in both panels)")
+    fig.legend(
+        handles,
+        labels,
+        loc="outside upper center",
+        ncol=min(len(generations), 10),
+        title="generation (colours as in both panels)",
+    )
     ax_a.grid(True, axis="y", alpha=0.3)
     ax_b.set_yscale("log")
     _log_ticks(ax_b, [j for c in costs.values() for v in c.values() for j in v])
@@ -227,6 +314,41 @@ def plot_inputs(inputs: Sequence[str], shares: dict[int, dict[str, float]],
     return _save(fig, path)
 
 
+def _map_bounds(points: Any) -> tuple[float, float, float, float]:
+    """Axes limits around the points, padded so that neither side is under 0.6 of the other (equal aspect)."""
+    low, high = points.min(axis=0), points.max(axis=0)
+    span = np.maximum(high - low, 1e-12)
+    side = np.maximum(span, 0.6 * span.max()) * 1.16
+    centre = 0.5 * (low + high)
+    return (
+        centre[0] - side[0] / 2,
+        centre[0] + side[0] / 2,
+        centre[1] - side[1] / 2,
+        centre[1] + side[1] / 2,
+    )
+
+
+def _label_spots(centroids: Any, points: Any, bounds: tuple[float, float, float, float]) -> list[Any]:
+    """Where to write each cluster's number: inside its Voronoi cell, as far as possible from every point."""
+    xmin, xmax, ymin, ymax = bounds
+    span = np.array([xmax - xmin, ymax - ymin])
+    span = np.where(span > 0, span, 1.0)
+    gx, gy = np.meshgrid(np.linspace(xmin, xmax, 80)[3:-3], np.linspace(ymin, ymax, 80)[3:-3])
+    grid = np.column_stack([gx.ravel(), gy.ravel()])
+    owner = np.argmin(np.sum(((grid[:, None, :] - centroids[None, :, :]) / span) ** 2, axis=2), axis=1)
+    clearance = np.min(np.sum(((grid[:, None, :] - points[None, :, :]) / span) ** 2, axis=2), axis=1)
+    to_centre = np.sum(((grid - centroids[owner]) / span) ** 2, axis=1)
+    spots = []
+    for k, centre in enumerate(centroids):
+        mine = owner == k
+        if not mine.any():
+            spots.append(centre)
+            continue
+        score = np.minimum(clearance[mine], 0.004) - 0.05 * to_centre[mine]
+        spots.append(grid[mine][int(np.argmax(score))])
+    return spots
+
+
 def plot_map(law_map: LawMap, path: Path) -> Path:
     """Classical MDS of the laws with k-means clusters (Voronoi cells), points coloured by percentile rank."""
     plt = _pyplot()
@@ -234,29 +356,57 @@ def plot_map(law_map: LawMap, path: Path) -> Path:
 
     fig, ax = plt.subplots(figsize=(9, 7.5), constrained_layout=True)
     p = law_map.coordinates
-    span = np.ptp(p, axis=0)
-    pad = 0.08 * np.where(span > 0, span, 1.0)
-    bounds = (p[:, 0].min() - pad[0], p[:, 0].max() + pad[0], p[:, 1].min() - pad[1], p[:, 1].max() + pad[1])
+    bounds = _map_bounds(p)
     for cell in voronoi_cells(law_map.clusters.centroids, bounds):
         ax.add_patch(Polygon(cell, closed=True, fill=False, edgecolor="0.35", linewidth=1.0, zorder=1))
     order = np.argsort(law_map.percentile)
-    scatter = ax.scatter(p[order, 0], p[order, 1], c=law_map.percentile[order], cmap="jet", vmin=0, vmax=100,
-                         s=28, edgecolors="black", linewidths=0.3, zorder=3)
+    scatter = ax.scatter(
+        p[order, 0],
+        p[order, 1],
+        c=law_map.percentile[order],
+        cmap="jet",
+        vmin=0,
+        vmax=100,
+        s=28,
+        edgecolors="black",
+        linewidths=0.3,
+        zorder=3,
+    )
     best = law_map.best_point
-    ax.scatter([p[best, 0]], [p[best, 1]], marker="*", s=260, facecolor="none", edgecolors="black",
-               linewidths=1.2, zorder=4, label=f"best individual, J = {law_map.costs[best]:.3f}")
-    for k, centre in enumerate(law_map.clusters.centroids):
-        ax.annotate(str(k + 1), (centre[0], centre[1]), xytext=(14, 14), textcoords="offset points", ha="center",
-                    va="center", fontsize=11, zorder=2, arrowprops={"arrowstyle": "-", "color": "0.5", "lw": 0.8},
-                    bbox={"boxstyle": "square,pad=0.25", "facecolor": "white", "edgecolor": "black"})
+    ax.scatter(
+        [p[best, 0]],
+        [p[best, 1]],
+        marker="*",
+        s=260,
+        facecolor="none",
+        edgecolors="black",
+        linewidths=1.2,
+        zorder=4,
+        label=f"best individual, J = {law_map.costs[best]:.3f}",
+    )
+    for k, spot in enumerate(_label_spots(law_map.clusters.centroids, p, bounds)):
+        ax.text(
+            spot[0],
+            spot[1],
+            str(k + 1),
+            ha="center",
+            va="center",
+            fontsize=11,
+            zorder=5,
+            bbox={"boxstyle": "square,pad=0.25", "facecolor": "white", "edgecolor": "black"},
+        )
     ax.set_xlim(bounds[0], bounds[1])
     ax.set_ylim(bounds[2], bounds[3])
+    ax.set_aspect("equal", adjustable="box")
     ax.set_xlabel(r"$\gamma_1$ (CMDS coordinate of D, –)")
     ax.set_ylabel(r"$\gamma_2$ (CMDS coordinate of D, –)")
-    ax.set_title(f"{p.shape[0]} individuals ({law_map.n_distinct_laws} distinct laws), "
-                 f"alpha = {law_map.alpha:.3g}, 2-D quality {100 * law_map.quality:.0f} %; "
-                 "clusters numbered by mean J", fontsize=10)
-    fig.colorbar(scatter, ax=ax, label="percentile rank by J (%)")
+    ax.set_title(
+        f"{p.shape[0]} individuals ({law_map.n_distinct_laws} distinct laws), "
+        f"alpha = {law_map.alpha:.3g}, 2-D quality {100 * law_map.quality:.0f} %; "
+        "clusters numbered by mean J",
+        fontsize=10,
+    )
+    fig.colorbar(scatter, ax=ax, label="percentile rank by J (%)", shrink=0.85)
     ax.legend(loc="best")
     return _save(fig, path)
 
@@ -308,13 +458,28 @@ def plot_sensor_spectra(response: SensorResponse, path: Path, forced_label: str)
     fig, axes = plt.subplots(2, 2, figsize=(13, 8.5), constrained_layout=True, sharex=True, sharey=True)
     for k, ax in enumerate(axes.flat[: len(response.forced)]):
         sensor = response.sensors[k]
-        ax.loglog(strouhal(1.0) * response.unforced_frequency_hz[1:], response.unforced[k][1:], color="0.4",
-                  linewidth=1, label=f"unforced (baseline, evaluation {response.baseline_idx})")
-        ax.loglog(strouhal(1.0) * response.frequency_hz[1:], response.forced[k][1:], color="tab:blue",
-                  linewidth=1, label=forced_label)
+        ax.loglog(
+            strouhal(1.0) * response.unforced_frequency_hz[1:],
+            response.unforced[k][1:],
+            color="0.4",
+            linewidth=1,
+            label=f"unforced (baseline, evaluation {response.baseline_idx})",
+        )
+        ax.loglog(
+            strouhal(1.0) * response.frequency_hz[1:],
+            response.forced[k][1:],
+            color="tab:blue",
+            linewidth=1,
+            label=forced_label,
+        )
         if response.dominant_hz:
-            ax.axvline(strouhal(response.dominant_hz), color="red", linestyle="--", linewidth=1,
-                       label=f"dominant forcing St_H {strouhal(response.dominant_hz):.2f}")
+            ax.axvline(
+                strouhal(response.dominant_hz),
+                color="red",
+                linestyle="--",
+                linewidth=1,
+                label=f"dominant forcing St_H {strouhal(response.dominant_hz):.2f}",
+            )
         ax.set_title(f"s{sensor + 1} (symmetry line y = 0)", loc="left")
         ax.grid(True, which="major", alpha=0.3)
         ax.set_xlim(0.05, NYQUIST_ST)
@@ -337,8 +502,13 @@ def plot_coherence(response: SensorResponse, path: Path) -> Path:
         sensor = response.sensors[k]
         ax.plot(st, response.coherence[k], color="tab:blue", linewidth=1)
         if response.dominant_hz:
-            ax.axvline(strouhal(response.dominant_hz), color="red", linestyle="--", linewidth=1,
-                       label=f"dominant forcing St_H {strouhal(response.dominant_hz):.2f}")
+            ax.axvline(
+                strouhal(response.dominant_hz),
+                color="red",
+                linestyle="--",
+                linewidth=1,
+                label=f"dominant forcing St_H {strouhal(response.dominant_hz):.2f}",
+            )
             ax.legend(loc="upper right")
         ax.set_title(f"command {response.label} and s{sensor + 1}", loc="left")
         ax.set_ylim(0, 1.05)
@@ -366,20 +536,36 @@ def plot_sweep(cases: Sequence[SweepCase], path: Path) -> Path:
     for i, duty in enumerate(duties):
         series = sorted(groups[duty], key=lambda c: c.st_h)
         joined = duty <= 40
-        style = {"color": cmap(0.9 * i / max(len(duties) - 1, 1)), "marker": "." if many else markers[i],
-                 "linestyle": "-" if joined else "none", "capsize": 0 if many else 2, "linewidth": 1.1,
-                 "label": None if many else f"DC {duty} %" + ("" if joined else " (not joined)")}
+        style = {
+            "color": cmap(0.9 * i / max(len(duties) - 1, 1)),
+            "marker": "." if many else markers[i],
+            "linestyle": "-" if joined else "none",
+            "capsize": 0 if many else 2,
+            "linewidth": 1.1,
+            "label": None if many else f"DC {duty} %" + ("" if joined else " (not joined)"),
+        }
         st = [c.st_h for c in series]
         ax_j.errorbar(st, [c.j_mean for c in series], yerr=[c.j_std for c in series], **style)
-        ax_c.errorbar(st, [1e3 * c.c_mu_mean for c in series], yerr=[1e3 * c.c_mu_std for c in series], **style)
+        ax_c.errorbar(
+            st, [1e3 * c.c_mu_mean for c in series], yerr=[1e3 * c.c_mu_std for c in series], **style
+        )
     best = best_case(list(cases))
-    ring = {"marker": "o", "markersize": 13, "markerfacecolor": "none", "markeredgecolor": "red",
-            "markeredgewidth": 2, "linestyle": "none", "zorder": 5}
+    ring = {
+        "marker": "o",
+        "markersize": 13,
+        "markerfacecolor": "none",
+        "markeredgecolor": "red",
+        "markeredgewidth": 2,
+        "linestyle": "none",
+        "zorder": 5,
+    }
     ax_j.plot([best.st_h], [best.j_mean], label=f"best: {best.label}, J* = {best.j_mean:.3f}", **ring)
     ax_c.plot([best.st_h], [1e3 * best.c_mu_mean], **ring)
     ax_j.axhline(1.0, color="grey", linestyle=":", linewidth=1)
-    for ax, label, tag in ((ax_j, "J (mean base Cp forced / unforced) (–)", "(a)"),
-                           (ax_c, r"$C_\mu$ ($\times 10^{-3}$)", "(b)")):
+    for ax, label, tag in (
+        (ax_j, "J (mean base Cp forced / unforced) (–)", "(a)"),
+        (ax_c, r"$C_\mu$ ($\times 10^{-3}$)", "(b)"),
+    ):
         ax.set_xscale("log")
         _st_log_ticks(ax, 0.1, 20.0)
         ax.set_xlabel(ST_LABEL)

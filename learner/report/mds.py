@@ -24,7 +24,7 @@ KMEANS_SEED = 0
 
 @dataclass(frozen=True)
 class Scaling:
-    """CMDS of a distance matrix: coordinates (N x r), all eigenvalues (descending), quality of r dimensions."""
+    """CMDS of a distance matrix: coordinates (N x r), eigenvalues (descending), quality of r dimensions."""
 
     coordinates: NDArray[np.float64]
     eigenvalues: NDArray[np.float64]
@@ -69,7 +69,7 @@ def pairwise_distances(points: NDArray[np.floating]) -> NDArray[np.float64]:
     """Euclidean distances between the rows of ``points``."""
     p = np.asarray(points, dtype=np.float64)
     diff = p[:, None, :] - p[None, :, :]
-    return np.sqrt(np.sum(diff**2, axis=-1))
+    return np.asarray(np.sqrt(np.sum(diff**2, axis=-1)), dtype=np.float64)
 
 
 def command_term(
@@ -120,7 +120,9 @@ def penalty_coefficient(command: NDArray[np.floating], costs: NDArray[np.floatin
     return float(np.max(command)) / spread
 
 
-def squared_distances(command: NDArray[np.floating], costs: NDArray[np.floating], alpha: float) -> NDArray[np.float64]:
+def squared_distances(
+    command: NDArray[np.floating], costs: NDArray[np.floating], alpha: float
+) -> NDArray[np.float64]:
     """D^2 = command term + alpha |J_l - J_m| (paper eq. 3.5)."""
     j = np.asarray(costs, dtype=np.float64)
     return np.asarray(command, dtype=np.float64) + alpha * np.abs(j[:, None] - j[None, :])
@@ -131,7 +133,7 @@ def percentile_rank(costs: NDArray[np.floating]) -> NDArray[np.float64]:
     j = np.asarray(costs, dtype=np.float64)
     if j.size == 0:
         return np.zeros(0)
-    return 100.0 * np.sum(j[None, :] >= j[:, None], axis=1) / j.size
+    return np.asarray(100.0 * np.sum(j[None, :] >= j[:, None], axis=1) / j.size, dtype=np.float64)
 
 
 @dataclass(frozen=True)
@@ -157,7 +159,9 @@ def cluster(points: NDArray[np.floating], costs: NDArray[np.floating], k: int = 
     order = np.argsort(means, kind="stable")
     relabel = np.empty(clusters, dtype=np.int64)
     relabel[order] = np.arange(clusters)
-    return Clusters(labels=relabel[raw], centroids=np.asarray(model.cluster_centers_)[order], mean_cost=means[order])
+    return Clusters(
+        labels=relabel[raw], centroids=np.asarray(model.cluster_centers_)[order], mean_cost=means[order]
+    )
 
 
 def voronoi_cells(
@@ -177,7 +181,9 @@ def voronoi_cells(
     span = max(xmax - xmin, ymax - ymin, 1e-12)
     cx, cy = 0.5 * (xmin + xmax), 0.5 * (ymin + ymax)
     far = 10.0 * span
-    guards = np.array([[cx - far, cy - far], [cx + far, cy - far], [cx + far, cy + far], [cx - far, cy + far]])
+    guards = np.array(
+        [[cx - far, cy - far], [cx + far, cy - far], [cx + far, cy + far], [cx - far, cy + far]]
+    )
     diagram = Voronoi(np.vstack([c, guards]), qhull_options="Qbb Qc Qz")
     cells = []
     for point in range(c.shape[0]):

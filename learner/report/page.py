@@ -43,7 +43,8 @@ class Table:
         """The table as HTML."""
         head = "".join(f"<th>{esc(h)}</th>" for h in self.header)
         body = "".join(
-            "<tr>" + "".join(f'<td class="num">{esc(t)}</td>' if num else f"<td>{esc(t)}</td>" for t, num in row)
+            "<tr>"
+            + "".join(f'<td class="num">{esc(t)}</td>' if num else f"<td>{esc(t)}</td>" for t, num in row)
             + "</tr>"
             for row in self.rows
         )
@@ -80,7 +81,7 @@ def render_page(title: str, summary: Table, sections: Sequence[Section]) -> str:
         f'<h2 id="s{i}">{i}. {esc(s.title)}</h2>' + "".join(s.parts) for i, s in enumerate(sections, 1)
     )
     return (
-        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
         f"<title>{esc(title)}</title><style>{CSS}</style></head><body>"
         f"<h1>{esc(title)}</h1>{summary.render()}<p>{nav}</p>{body}</body></html>\n"
     )

@@ -24,7 +24,7 @@ def welch_segment(n_samples: int, longest: int = MAX_SEGMENT) -> int:
 def psd(
     signal: NDArray[np.floating], rate_hz: float = SAMPLE_RATE_HZ, segment: int | None = None
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """One-sided Welch power spectral density (mean removed, Hann window, half overlap): (f in Hz, S in 1/Hz)."""
+    """One-sided Welch PSD (mean removed, Hann window, half overlap): (f in Hz, S in 1/Hz)."""
     from scipy.signal import welch
 
     x = np.asarray(signal, dtype=np.float64)
@@ -34,7 +34,7 @@ def psd(
 
 
 def dominant_frequency(f: NDArray[np.float64], s: NDArray[np.float64]) -> float | None:
-    """Frequency of the largest PSD value above 0 Hz (parabolic refinement on the peak bin); None if flat."""
+    """Frequency of the largest PSD value above 0 Hz (log-parabola refined); None for a flat PSD."""
     positive = f > 0
     if not positive.any():
         return None
@@ -42,8 +42,8 @@ def dominant_frequency(f: NDArray[np.float64], s: NDArray[np.float64]) -> float 
     peak = int(np.argmax(sp))
     if not sp[peak] > 0:
         return None
-    if 0 < peak < sp.size - 1:
-        left, centre, right = sp[peak - 1], sp[peak], sp[peak + 1]
+    if 0 < peak < sp.size - 1 and sp[peak - 1] > 0 and sp[peak + 1] > 0:
+        left, centre, right = np.log(sp[peak - 1 : peak + 2])
         curvature = left - 2.0 * centre + right
         if curvature < 0:
             offset = 0.5 * (left - right) / curvature
@@ -67,7 +67,10 @@ def coherence_segment(n_samples: int) -> int:
 
 
 def coherence_amplitude(
-    x: NDArray[np.floating], y: NDArray[np.floating], rate_hz: float = SAMPLE_RATE_HZ, segment: int | None = None
+    x: NDArray[np.floating],
+    y: NDArray[np.floating],
+    rate_hz: float = SAMPLE_RATE_HZ,
+    segment: int | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """|Psi_xy| = |G_xy| / sqrt(G_x G_y) (paper eq. 5.2) from scipy's magnitude-squared coherence.
 
@@ -87,15 +90,19 @@ def coherence_amplitude(
     return np.asarray(f, dtype=np.float64), np.sqrt(magnitude)
 
 
-def one_period(command: NDArray[np.floating], period: int, start: int = 0) -> NDArray[np.float64]:
-    """``period`` samples of the command from its first rising edge at or after ``start`` (else from ``start``)."""
+def period_start(command: NDArray[np.floating], period: int, start: int = 0) -> int:
+    """Index of the first rising edge at or after ``start`` leaving ``period`` samples (else ``start``)."""
     u = np.asarray(command, dtype=np.float64)
     if period < 1:
         raise ValueError(f"period = {period} samples; give at least 1")
     if u.size < start + period:
         raise ValueError(f"the command has {u.size} samples; one period of {period} from {start} needs more")
-    rises = np.flatnonzero((u[start + 1 :] > u[start:-1]))
+    rises = np.flatnonzero(u[start + 1 :] > u[start:-1])
     first = start + 1 + int(rises[0]) if rises.size else start
-    if first + period > u.size:
-        first = u.size - period
-    return u[first : first + period].copy()
+    return min(first, u.size - period)
+
+
+def one_period(command: NDArray[np.floating], period: int, start: int = 0) -> NDArray[np.float64]:
+    """``period`` samples of the command from its first rising edge at or after ``start``."""
+    first = period_start(command, period, start)
+    return np.asarray(command, dtype=np.float64)[first : first + period].copy()

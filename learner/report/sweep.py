@@ -12,7 +12,16 @@ from numpy.typing import NDArray
 
 from learner.errors import StoreError
 
-REQUIRED_COLUMNS = ("period_samples", "on_samples", "st_h", "duty", "j_mean", "j_std", "c_mu_mean", "c_mu_std")
+REQUIRED_COLUMNS = (
+    "period_samples",
+    "on_samples",
+    "st_h",
+    "duty",
+    "j_mean",
+    "j_std",
+    "c_mu_mean",
+    "c_mu_std",
+)
 
 
 @dataclass(frozen=True)
@@ -59,12 +68,21 @@ def read_sweep(path: str | Path) -> list[SweepCase]:
             reader = csv.DictReader(handle)
             missing = [c for c in REQUIRED_COLUMNS if c not in (reader.fieldnames or [])]
             if missing:
-                raise StoreError(f"sweep CSV {str(file)!r} lacks columns {missing}; write it with `lgpc sweep --csv`")
+                raise StoreError(
+                    f"sweep CSV {str(file)!r} lacks columns {missing}; write it with `lgpc sweep --csv`"
+                )
             cases = [
                 SweepCase(
-                    int(row["period_samples"]), int(row["on_samples"]), float(row["st_h"]), float(row["duty"]),
-                    float(row["j_mean"]), float(row["j_std"]), float(row["c_mu_mean"]), float(row["c_mu_std"]),
-                    _optional(row, "drag_coefficient"), _optional(row, "actuation_efficiency"),
+                    int(row["period_samples"]),
+                    int(row["on_samples"]),
+                    float(row["st_h"]),
+                    float(row["duty"]),
+                    float(row["j_mean"]),
+                    float(row["j_std"]),
+                    float(row["c_mu_mean"]),
+                    float(row["c_mu_std"]),
+                    _optional(row, "drag_coefficient"),
+                    _optional(row, "actuation_efficiency"),
                     _optional(row, "power_saving"),
                 )
                 for row in reader

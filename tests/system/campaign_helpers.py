@@ -54,15 +54,23 @@ def count_evaluations(store: Path) -> int:
         return 0
 
 
-def kill_when(process: subprocess.Popen[bytes], store: Path, at_least: int, timeout_s: float = 120.0) -> int:
+def kill_when(
+    process: subprocess.Popen[bytes],
+    store: Path,
+    at_least: int,
+    timeout_s: float = 120.0,
+    signum: int = signal.SIGKILL,
+) -> int:
     """SIGKILL ``process`` once the store exists and holds ``at_least`` evaluations; return the count."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if process.poll() is not None:
-            raise AssertionError(f"the campaign ended (status {process.returncode}) before {at_least} evaluations")
+            raise AssertionError(
+                f"the campaign ended (status {process.returncode}) before {at_least} evaluations"
+            )
         count = count_evaluations(store)
         if count >= at_least and store.exists():
-            os.kill(process.pid, signal.SIGKILL)
+            os.kill(process.pid, signum)
             process.wait(30)
             return count
         time.sleep(0.001)

@@ -65,9 +65,25 @@ def loop_process(tmp_path: Path, *args: str, ready_timeout_s: float = 90.0) -> I
     spool = tmp_path / "spool"
     ready.unlink(missing_ok=True)
     command = [
-        sys.executable, "-m", "rt_loop", "loop", "--daq", "sim", "--no-realtime",
-        "--endpoint", "tcp://127.0.0.1:*", "--ready-file", str(ready), "--rest-s", "0",
-        "--min-baseline-window-s", "0.5", "--spool-dir", str(spool), "--trace-dir", str(tmp_path / "traces"),
+        sys.executable,
+        "-m",
+        "rt_loop",
+        "loop",
+        "--daq",
+        "sim",
+        "--no-realtime",
+        "--endpoint",
+        "tcp://127.0.0.1:*",
+        "--ready-file",
+        str(ready),
+        "--rest-s",
+        "0",
+        "--min-baseline-window-s",
+        "0.5",
+        "--spool-dir",
+        str(spool),
+        "--trace-dir",
+        str(tmp_path / "traces"),
         *args,
     ]
     env = dict(os.environ, PYTHONUNBUFFERED="1")

@@ -1,21 +1,21 @@
-"""The same campaign with the same seed gives the same result in-process, through the pool and through Dask."""
+"""The same campaign and seed give the same result in-process, through the pool and through Dask."""
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from learner.engine import Campaign
 from learner.evaluators.inprocess import InProcessEvaluator
 from learner.store import CampaignStore
-
 from tests.unit.learner.campaign_fakes import small_config, snapshot
 
 pytestmark = pytest.mark.system
 
 
-def run(path: Path, evaluator) -> dict:
+def run(path: Path, evaluator: Any) -> dict[str, list[tuple[Any, ...]]]:
     config = small_config(evolution={"population": 16, "tournament": 5}, stopping={"generations": 3})
     store = CampaignStore(path)
     try:

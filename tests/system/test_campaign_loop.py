@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import subprocess
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from learner.loop_process import LoopProcess
 from learner.store import CampaignStore
-
 from tests.system.campaign_helpers import kill_when, lgpc_command, write_config
 
 pytestmark = pytest.mark.system
@@ -19,19 +19,37 @@ LOOP_OPTIONS = ["--min-baseline-window-s", "0.5", "--rest-s", "0.2"]
 
 def learn(config: Path, store: Path, *endpoints: str) -> list[str]:
     loops = [part for endpoint in endpoints for part in ("--loop", endpoint)]
-    return lgpc_command("learn", *loops, "--preset", "SIMFF", "--config", str(config), "--store", str(store),
-                        "--seed", "3", "--no-progress", "--no-render")
+    return lgpc_command(
+        "learn",
+        *loops,
+        "--preset",
+        "SIMFF",
+        "--config",
+        str(config),
+        "--store",
+        str(store),
+        "--seed",
+        "3",
+        "--no-progress",
+        "--no-render",
+    )
 
 
-def check_complete(store_path: Path, generations: int) -> list[tuple]:
+def check_complete(store_path: Path, generations: int) -> list[tuple[Any, ...]]:
     store = CampaignStore(store_path, create=False)
     try:
         indices = [row[0] for row in store.query("SELECT idx FROM evaluations ORDER BY idx")]
         assert indices == list(range(len(indices))), "no evaluation lost or counted twice"
-        ranked = [row[0] for row in store.query("SELECT generation FROM generations WHERE ranked_utc IS NOT NULL")]
+        ranked = [
+            row[0] for row in store.query("SELECT generation FROM generations WHERE ranked_utc IS NOT NULL")
+        ]
         assert ranked == list(range(1, generations + 1))
-        return [tuple(row) for row in store.query(
-            "SELECT kind, purpose, source, j, valid, result_json FROM evaluations ORDER BY idx")]
+        return [
+            tuple(row)
+            for row in store.query(
+                "SELECT kind, purpose, source, j, valid, result_json FROM evaluations ORDER BY idx"
+            )
+        ]
     finally:
         store.close()
 
@@ -49,14 +67,22 @@ def test___campaign_through_a_loop_process___records_its_results(tmp_path: Path)
 
         for kind, _, source, j, valid, result_json in rows:
             result = json.loads(result_json)
-            assert source == loop.endpoint and result["daq"] == "sim" and result["timing"]["clock"] == "unpaced"
+            assert (
+                source == loop.endpoint and result["daq"] == "sim" and result["timing"]["clock"] == "unpaced"
+            )
             if kind == "law" and valid:
                 assert 0.5 < j < 1.6
         campaign = CampaignStore(store, create=False)
-        traces = {tuple(r) for r in campaign.query("SELECT e.kind, t.kind FROM traces t JOIN evaluations e"
-                                                     " ON e.idx = t.eval_idx")}
-        commands = campaign.query("SELECT commands FROM traces t JOIN evaluations e ON e.idx = t.eval_idx"
-                                  " WHERE e.kind = 'law' LIMIT 1")
+        traces = {
+            tuple(r)
+            for r in campaign.query(
+                "SELECT e.kind, t.kind FROM traces t JOIN evaluations e ON e.idx = t.eval_idx"
+            )
+        }
+        commands = campaign.query(
+            "SELECT commands FROM traces t JOIN evaluations e ON e.idx = t.eval_idx"
+            " WHERE e.kind = 'law' LIMIT 1"
+        )
         campaign.close()
         assert {("baseline", "short"), ("law", "short"), ("law", "full")} <= traces
         assert commands[0][0] is not None
@@ -71,8 +97,9 @@ def test___learner_killed_and_restarted___claims_what_the_loop_kept(tmp_path: Pa
         config = write_config(tmp_path, window_s=1.0, rest_s=0.2, generations=3)
         store = tmp_path / "c.sqlite"
         for at_least in (3, 25):
-            process = subprocess.Popen(learn(config, store, loop.endpoint), stdout=subprocess.DEVNULL,
-                                       stderr=subprocess.DEVNULL)
+            process = subprocess.Popen(
+                learn(config, store, loop.endpoint), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+            )
             kill_when(process, store, at_least)
         done = subprocess.run(learn(config, store, loop.endpoint), capture_output=True, timeout=600)
         assert done.returncode == 0, done.stderr.decode()[-3000:]
@@ -95,10 +122,14 @@ def test___loop_that_disappears___is_waited_for_and_its_work_sent_again(tmp_path
         wait_for(lambda: count_evaluations(store) >= 8, 300)
         loop.kill()
         restarted = LoopProcess(tmp_path / "loop", extra=LOOP_OPTIONS, endpoint=endpoint)
-        out, err = learner.communicate(timeout=600)
+        _, err = learner.communicate(timeout=600)
         assert learner.returncode == 0, err.decode()[-3000:]
-        assert b"loop_down" in err
+        assert b"loop_down" in err and b"loop_rebaseline" in err
         check_complete(store, 2)
+        campaign = CampaignStore(store, create=False)
+        companions = campaign.query("SELECT source, result_json FROM companion_results")
+        campaign.close()
+        assert companions and all(row[0] == endpoint and '"kind":"baseline"' in row[1] for row in companions)
     finally:
         if learner.poll() is None:
             learner.kill()

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
+import signal
 import subprocess
 from pathlib import Path
 
 import pytest
 
 from learner.store import CampaignStore
-
 from tests.system.campaign_helpers import count_evaluations, kill_when, lgpc_command, write_config
 from tests.unit.learner.campaign_fakes import snapshot
 
@@ -16,8 +16,19 @@ pytestmark = pytest.mark.system
 
 
 def campaign(config: Path, store: Path) -> list[str]:
-    return lgpc_command("campaign", "--preset", "SIMFF", "--config", str(config), "--store", str(store),
-                        "--seed", "17", "--no-progress", "--no-render")
+    return lgpc_command(
+        "campaign",
+        "--preset",
+        "SIMFF",
+        "--config",
+        str(config),
+        "--store",
+        str(store),
+        "--seed",
+        "17",
+        "--no-progress",
+        "--no-render",
+    )
 
 
 def test___killed_at_several_points___resumes_to_the_uninterrupted_campaign(tmp_path: Path) -> None:
@@ -31,10 +42,16 @@ def test___killed_at_several_points___resumes_to_the_uninterrupted_campaign(tmp_
     store = tmp_path / "killed.sqlite"
     counts = []
     for fraction in (0.0, 0.1, 0.45, 0.8):
-        process = subprocess.Popen(campaign(config, store), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        process = subprocess.Popen(
+            campaign(config, store), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+        )
         counts.append(kill_when(process, store, max(1, int(fraction * total)) if fraction else 0))
         assert process.returncode == -9
     assert counts == sorted(counts) and counts[-1] < total
+    terminated = subprocess.Popen(campaign(config, store), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    kill_when(terminated, store, int(0.9 * total), signum=signal.SIGTERM)
+    assert terminated.returncode == 130
+    assert terminated.stderr is not None and b"run the same command again to resume" in terminated.stderr.read()
     resumed = subprocess.run(campaign(config, store), capture_output=True, timeout=300)
     assert resumed.returncode == 0, resumed.stderr.decode()[-2000:]
 

@@ -17,7 +17,8 @@ from tests.system.loop_process import FEEDBACK, GUARDED, NAN_HOLD, PERIODIC, loo
 
 pytestmark = pytest.mark.system
 
-TIMES = {"window_s": 1.0, "settle_s": 0.2}
+WINDOW_S = 1.0
+SETTLE_S = 0.2
 
 
 def _run_lengths(column: np.ndarray) -> np.ndarray:
@@ -36,8 +37,8 @@ def test___unpaced_loop___baseline_periodic_forcing_feedback_and_replay(tmp_path
         assert welcome.rig.calibration_hash == RigConfig.model_validate({}).calibration_hash()
 
         base_id = client.baseline(window_s=1.0, settle_s=0.2)
-        periodic_id = client.submit(PERIODIC, record_trace=True, **TIMES)
-        feedback_id = client.submit(FEEDBACK, **TIMES)
+        periodic_id = client.submit(PERIODIC, record_trace=True, window_s=WINDOW_S, settle_s=SETTLE_S)
+        feedback_id = client.submit(FEEDBACK, window_s=WINDOW_S, settle_s=SETTLE_S)
         base = client.wait_result(base_id, 60)
         periodic = client.wait_result(periodic_id, 60)
         feedback = client.wait_result(feedback_id, 60)
@@ -79,7 +80,9 @@ def test___unpaced_loop___baseline_periodic_forcing_feedback_and_replay(tmp_path
             commands = trace["commands"][:]
             assert commands.shape == (4, 2400) and trace["cp"].shape == (16, 2400)
             assert commands[0, 400:].mean() == pytest.approx(p.duty_cycle[0])
-        replay_id = client.submit(replay=np.ascontiguousarray(commands.T), **TIMES)
+        replay_id = client.submit(
+            replay=np.ascontiguousarray(commands.T), window_s=WINDOW_S, settle_s=SETTLE_S
+        )
         replayed = client.wait_result(replay_id, 60).result
         assert replayed.kind == "replay" and replayed.valid
         assert replayed.duty_cycle == [pytest.approx(1 / 3, abs=0.002)] * 4
@@ -126,11 +129,11 @@ def test___nan_hold_and_guard___show_in_the_commands_sent_to_the_daq(tmp_path: P
         guarded = client.wait_result(guarded_id, 60).result
     assert held.nan_holds == pytest.approx(400, abs=1)
     assert held.duty_cycle == [pytest.approx(0.5, abs=0.002)] * 4
-    with h5py.File(held.trace_ref) as trace:  # type: ignore[arg-type]
-        window = trace["commands"][:, trace.attrs["window_start"]:]
+    with h5py.File(held.trace_ref) as trace:
+        window = trace["commands"][:, trace.attrs["window_start"] :]
     assert set(_run_lengths(window[0])) == {3}
     assert guarded.guard_deferrals == pytest.approx(300, abs=1)
-    with h5py.File(guarded.trace_ref) as trace:  # type: ignore[arg-type]
-        window = trace["commands"][:, trace.attrs["window_start"]:]
+    with h5py.File(guarded.trace_ref) as trace:
+        window = trace["commands"][:, trace.attrs["window_start"] :]
     for edge in range(4):
         assert set(_run_lengths(window[edge])) == {2}

@@ -42,7 +42,9 @@ def _wait_for(predicate, timeout_s: float, what: str) -> None:  # type: ignore[n
 def test___client_killed_mid_evaluation___gets_every_result_after_hello(tmp_path: Path) -> None:
     with loop_process(tmp_path, "--lease-timeout-s", "30") as loop:
         child = subprocess.Popen(
-            [sys.executable, "-c", CHILD, loop.endpoint], stdout=subprocess.PIPE, cwd=Path(__file__).parents[2]
+            [sys.executable, "-c", CHILD, loop.endpoint],
+            stdout=subprocess.PIPE,
+            cwd=Path(__file__).parents[2],
         )
         try:
             assert child.stdout is not None

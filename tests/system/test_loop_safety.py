@@ -57,7 +57,9 @@ def _error(reply: Reply, code: ErrorCode) -> None:
 
 def test___bad_input___gets_its_error_and_the_loop_goes_on(tmp_path: Path, context: zmq.Context[Any]) -> None:
     # a paced loop (timing matters here); missed deadlines on a shared VM must not void the check of J
-    with loop_process(tmp_path, "--set", "max_message_bytes=8192", "--set", "max_missed_per_window=100000") as loop:
+    with loop_process(
+        tmp_path, "--set", "max_message_bytes=8192", "--set", "max_missed_per_window=100000"
+    ) as loop:
         peer = Peer(context, loop.endpoint)
         _error(peer.ask(b"\x00\xffnot msgpack"), ErrorCode.BAD_ENCODING)
         _error(peer.ask(b"", b"\x93\x01\x02\x03"), ErrorCode.BAD_ENCODING)
@@ -65,27 +67,42 @@ def test___bad_input___gets_its_error_and_the_loop_goes_on(tmp_path: Path, conte
         _error(wrong_version, ErrorCode.UNSUPPORTED_VERSION)
         assert wrong_version.id == "q1"
         _error(peer.ask(codec.encode_map({"v": 1, "type": "self_destruct", "id": 2})), ErrorCode.UNKNOWN_TYPE)
-        _error(peer.ask(codec.encode(Evaluate(id=3, eval_id="big", replay=b"\x00" * 9000))),
-               ErrorCode.MESSAGE_TOO_LARGE)
+        _error(
+            peer.ask(codec.encode(Evaluate(id=3, eval_id="big", replay=b"\x00" * 9000))),
+            ErrorCode.MESSAGE_TOO_LARGE,
+        )
         assert peer.ask(codec.encode(Hello(id=4, client_id="peer"))).type == "welcome"
         assert peer.ask(codec.encode(Baseline(id=5, eval_id="b", window_s=0.5))).type == "accepted"
         bad_law = {"instructions": [[0, 0, 0, 3]], "inputs": ["h1"], "constants": [1.0]}
-        _error(peer.ask(codec.encode_map({"v": 1, "type": "evaluate", "id": 6, "eval_id": "x", "law": bad_law})),
-               ErrorCode.INVALID_LAW)
+        _error(
+            peer.ask(codec.encode_map({"v": 1, "type": "evaluate", "id": 6, "eval_id": "x", "law": bad_law})),
+            ErrorCode.INVALID_LAW,
+        )
         too_long = {"instructions": [[0, 0, 0, 1]] * 300, "inputs": ["h1"]}
-        _error(peer.ask(codec.encode_map({"v": 1, "type": "evaluate", "id": 7, "eval_id": "x", "law": too_long})),
-               ErrorCode.INVALID_LAW)
+        _error(
+            peer.ask(
+                codec.encode_map({"v": 1, "type": "evaluate", "id": 7, "eval_id": "x", "law": too_long})
+            ),
+            ErrorCode.INVALID_LAW,
+        )
         reads_tap_14 = LawSpec(instructions=[(0, 0, 6, 1)], inputs=["s'14"])
-        _error(peer.ask(codec.encode(Evaluate(id=8, eval_id="x", law=reads_tap_14))), ErrorCode.INPUT_UNAVAILABLE)
-        _error(peer.ask(codec.encode(Evaluate(id=9, eval_id="x", replay=b"\x00\x01\x02\x00"))),
-               ErrorCode.INVALID_REPLAY)
+        _error(
+            peer.ask(codec.encode(Evaluate(id=8, eval_id="x", law=reads_tap_14))), ErrorCode.INPUT_UNAVAILABLE
+        )
+        _error(
+            peer.ask(codec.encode(Evaluate(id=9, eval_id="x", replay=b"\x00\x01\x02\x00"))),
+            ErrorCode.INVALID_REPLAY,
+        )
         intruder = Peer(context, loop.endpoint)
         _error(intruder.ask(codec.encode(Hello(id=1, client_id="intruder"))), ErrorCode.LEASE_HELD)
         _error(intruder.ask(codec.encode(Evaluate(id=2, eval_id="y", law=PERIODIC))), ErrorCode.LEASE_HELD)
-        assert peer.ask(codec.encode(Evaluate(id=10, eval_id="good", law=PERIODIC, window_s=0.5))).type == "accepted"
+        assert (
+            peer.ask(codec.encode(Evaluate(id=10, eval_id="good", law=PERIODIC, window_s=0.5))).type
+            == "accepted"
+        )
         status = peer.ask(codec.encode(StatusRequest(id=11)))
-        assert status.type == "status" and status.fault_reason is None  # type: ignore[union-attr]
-        assert status.messages_handled >= 14  # type: ignore[union-attr]
+        assert status.type == "status" and status.fault_reason is None
+        assert status.messages_handled >= 14
         with LoopClient("peer", timeout_s=30) as client:
             client.connect(loop.endpoint)
             client.hello()

@@ -102,7 +102,7 @@ class FakeEvaluator:
         self.sent.extend(tasks)
 
     def collect(self, timeout_s: float) -> list[Completed]:
-        done = []
+        done: list[Completed] = []
         while self.queue and len(done) < self.batch:
             if self.crash_after is not None and len(self.acknowledged) >= self.crash_after:
                 raise KeyboardInterrupt("fake crash")

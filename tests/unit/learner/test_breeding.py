@@ -16,8 +16,13 @@ H = tuple(f"h{j}" for j in range(1, 10))
 
 def shape(seed: int, n_outputs: int = 1, bounds: tuple[int, int] = (5, 30)) -> LawShape:
     rng = np.random.default_rng(seed)
-    return LawShape(inputs=H, constants=tuple(campaign_constants(rng)), n_outputs=n_outputs,
-                    min_instructions=bounds[0], max_instructions=bounds[1])
+    return LawShape(
+        inputs=H,
+        constants=tuple(campaign_constants(rng)),
+        n_outputs=n_outputs,
+        min_instructions=bounds[0],
+        max_instructions=bounds[1],
+    )
 
 
 def ranked_population(rng: np.random.Generator, law_shape: LawShape, size: int) -> list[Ranked]:
@@ -26,7 +31,9 @@ def ranked_population(rng: np.random.Generator, law_shape: LawShape, size: int) 
 
 @pytest.mark.parametrize("seed", range(6))
 @pytest.mark.parametrize(("n_outputs", "bounds"), [(1, (5, 30)), (4, (20, 50)), (1, (1, 1))])
-def test___every_child___is_a_valid_law_of_the_shape(seed: int, n_outputs: int, bounds: tuple[int, int]) -> None:
+def test___every_child___is_a_valid_law_of_the_shape(
+    seed: int, n_outputs: int, bounds: tuple[int, int]
+) -> None:
     rng = np.random.default_rng(seed)
     law_shape = shape(seed, n_outputs, bounds)
     evolution = EvolutionConfig(population=30)

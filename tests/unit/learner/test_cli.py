@@ -1,4 +1,4 @@
-"""The ``lgpc`` command line: presets, clear errors without tracebacks, export, status, hand-over to the loop."""
+"""The ``lgpc`` command line: presets, clear errors (no traceback), export, status, hand-over to the loop."""
 
 from __future__ import annotations
 
@@ -50,7 +50,9 @@ def test___bad_config___is_one_clear_error(
 ) -> None:
     config = tmp_path / "c.toml"
     config.write_text(text)
-    status = main(["campaign", "--preset", "SIMFF", "--config", str(config), "--store", str(tmp_path / "s.sqlite")])
+    status = main(
+        ["campaign", "--preset", "SIMFF", "--config", str(config), "--store", str(tmp_path / "s.sqlite")]
+    )
     err = capsys.readouterr().err
     assert status == 2 and message in err and "Traceback" not in err
 
@@ -64,8 +66,14 @@ def test___bad_config___is_one_clear_error(
         (["campaign", "--store", "{tmp}/s.sqlite"], "give --preset NAME or --config FILE"),
         (["export", "{tmp}/none.sqlite", "--out", "{tmp}/x"], "does not exist"),
         (["status", "{tmp}/none.sqlite"], "does not exist"),
-        (["learn", "--loop", "localhost:5", "--preset", "SIMFF", "--store", "{tmp}/s.sqlite"], "ZeroMQ address"),
-        (["campaign", "--preset", "SIMFF", "--workers", "0", "--store", "{tmp}/s.sqlite"], "at least 1 worker"),
+        (
+            ["learn", "--loop", "localhost:5", "--preset", "SIMFF", "--store", "{tmp}/s.sqlite"],
+            "ZeroMQ address",
+        ),
+        (
+            ["campaign", "--preset", "SIMFF", "--workers", "0", "--store", "{tmp}/s.sqlite"],
+            "at least 1 worker",
+        ),
     ],
 )
 def test___bad_arguments___are_one_clear_error(
@@ -79,18 +87,44 @@ def test___bad_arguments___are_one_clear_error(
 def test___unreachable_loop___is_a_clear_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     config = tmp_path / "c.toml"
     config.write_text(TINY)
-    status = main(["learn", "--loop", "tcp://127.0.0.1:9", "--preset", "SIMFF", "--config", str(config),
-                   "--store", str(tmp_path / "s.sqlite"), "--connect-timeout", "0.3", "--no-progress"])
+    status = main(
+        [
+            "learn",
+            "--loop",
+            "tcp://127.0.0.1:9",
+            "--preset",
+            "SIMFF",
+            "--config",
+            str(config),
+            "--store",
+            str(tmp_path / "s.sqlite"),
+            "--connect-timeout",
+            "0.3",
+            "--no-progress",
+        ]
+    )
     err = capsys.readouterr().err
     assert status == 2 and "did not answer within 0.3 s" in err and "Traceback" not in err
 
 
-def test___campaign_export_and_status___work_together(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test___campaign_export_and_status___work_together(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     config = tmp_path / "c.toml"
     config.write_text(TINY)
     store = tmp_path / "s.sqlite"
-    argv = ["campaign", "--preset", "SIMFF", "--config", str(config), "--store", str(store), "--seed", "4",
-            "--no-progress"]
+    argv = [
+        "campaign",
+        "--preset",
+        "SIMFF",
+        "--config",
+        str(config),
+        "--store",
+        str(store),
+        "--seed",
+        "4",
+        "--no-progress",
+    ]
     assert main(argv) == 0
     out = capsys.readouterr().out
     assert "reached 2 generations" in out and "best laws of generation 2" in out
@@ -119,15 +153,17 @@ def test___report___without_the_reports_module_is_a_clear_error(
 
 def test___loop_and_valves_off___hand_over_to_the_loop_process() -> None:
     code = "import sys; from learner.cli import main; main(sys.argv[1:])"
-    result = subprocess.run([sys.executable, "-c", code, "valves-off", "--help"], capture_output=True,
-                            text=True, timeout=60)
+    result = subprocess.run(
+        [sys.executable, "-c", code, "valves-off", "--help"], capture_output=True, text=True, timeout=60
+    )
     assert result.returncode == 0 and "valves-off" in result.stdout
 
 
 def test___learner_package___imports_nothing_heavy() -> None:
     code = (
         "import sys, learner, learner.cli; "
-        "print(sorted(m for m in ('sympy', 'matplotlib', 'dask', 'distributed', 'numba') if m in sys.modules))"
+        "heavy = ('sympy', 'matplotlib', 'dask', 'distributed', 'numba'); "
+        "print(sorted(m for m in heavy if m in sys.modules))"
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert result.stdout.strip() == "[]"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import tomllib
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -43,7 +44,7 @@ def test___simff_defaults___are_the_paper_table() -> None:
         ({"seeding": {"expressions": [{"expresion": "h1"}]}}, "seeding.expressions.0.expresion: unknown key"),
     ],
 )
-def test___unknown_key___is_an_error_naming_it(data: dict, named: str) -> None:
+def test___unknown_key___is_an_error_naming_it(data: dict[str, Any], named: str) -> None:
     base = preset_data("SIMFF")
     if "populaton" in data:
         base["evolution"] = data
@@ -72,7 +73,9 @@ def test___unknown_key___is_an_error_naming_it(data: dict, named: str) -> None:
         ("plant", {"overrides": {"ps_barr": 4.0}}, "plant override rejected"),
     ],
 )
-def test___bad_value___is_an_error_saying_what_to_change(section: str, values: dict, message: str) -> None:
+def test___bad_value___is_an_error_saying_what_to_change(
+    section: str, values: dict[str, Any], message: str
+) -> None:
     data = preset_data("SIMFF")
     data[section] = {**data.get(section, {}), **values}
     with pytest.raises(ConfigError) as info:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -11,9 +12,9 @@ import pytest
 from learner.config import merge_tables, validate_config
 from learner.engine import Campaign
 from learner.errors import StoreError
+from learner.evaluators.base import EvaluationTask
 from learner.presets import preset_data
 from learner.store import CampaignStore
-
 from tests.unit.learner.campaign_fakes import (
     FakeEvaluator,
     law_j,
@@ -26,7 +27,9 @@ from tests.unit.learner.campaign_fakes import (
 
 def test___cost___is_exactly_the_mean_of_every_valid_evaluation_so_far(tmp_path: Path) -> None:
     _, store, _ = run_campaign(small_config(), 3, tmp_path / "c.sqlite")
-    evaluations = table(store, "SELECT generation, merge_key, j FROM evaluations WHERE kind = 'law' ORDER BY idx")
+    evaluations = table(
+        store, "SELECT generation, merge_key, j FROM evaluations WHERE kind = 'law' ORDER BY idx"
+    )
     rankings = table(store, "SELECT generation, merge_key, cost, n_evaluations, status FROM rankings")
     checked = 0
     for generation, key, cost, count, status in rankings:
@@ -42,8 +45,12 @@ def test___cost___is_exactly_the_mean_of_every_valid_evaluation_so_far(tmp_path:
 def test___cost___of_the_current_generation_only_when_averaging_is_off(tmp_path: Path) -> None:
     config = small_config(refinements={"average_all_evaluations": False})
     _, store, _ = run_campaign(config, 3, tmp_path / "c.sqlite")
-    evaluations = table(store, "SELECT generation, merge_key, j FROM evaluations WHERE kind = 'law' ORDER BY idx")
-    for generation, key, cost, status in table(store, "SELECT generation, merge_key, cost, status FROM rankings"):
+    evaluations = table(
+        store, "SELECT generation, merge_key, j FROM evaluations WHERE kind = 'law' ORDER BY idx"
+    )
+    for generation, key, cost, status in table(
+        store, "SELECT generation, merge_key, cost, status FROM rankings"
+    ):
         if status == "evaluated":
             values = [j for g, k, j in evaluations if k == key and g == generation]
             assert cost == float(np.array(values).mean())
@@ -55,20 +62,24 @@ def test___elitism___never_loses_the_best(tmp_path: Path) -> None:
     best = dict(table(store, "SELECT generation, law_hash FROM rankings WHERE rank = 1"))
     individuals = table(store, "SELECT generation, position, law_hash, operator, parents FROM individuals")
     for generation in range(2, 7):
-        first = [row for row in individuals if row[0] == generation and row[1] == 0][0]
+        first = next(row for row in individuals if row[0] == generation and row[1] == 0)
         assert first[2] == best[generation - 1] and first[3] == "elitism"
         assert json.loads(first[4]) == [[generation - 1, _position_of_rank_1(store, generation - 1)]]
 
 
 def _position_of_rank_1(store: CampaignStore, generation: int) -> int:
-    return table(store, f"SELECT position FROM rankings WHERE generation = {generation} AND rank = 1")[0][0]
+    return int(
+        table(store, f"SELECT position FROM rankings WHERE generation = {generation} AND rank = 1")[0][0]
+    )
 
 
 def test___pre_evaluation___discards_constant_laws_without_rig_time(tmp_path: Path) -> None:
     _, store, evaluator = run_campaign(small_config(), 4, tmp_path / "c.sqlite")
     constant = {
         row[0]
-        for row in table(store, "SELECT law_hash FROM individuals WHERE preeval IN ('constant_off', 'constant_on')")
+        for row in table(
+            store, "SELECT law_hash FROM individuals WHERE preeval IN ('constant_off', 'constant_on')"
+        )
     }
     assert constant, "random SIMFF laws include constant ones"
     sent = {task.law.content_hash() for task in evaluator.sent if task.law is not None}
@@ -108,22 +119,24 @@ def test___best_five___are_reevaluated_five_times_each(tmp_path: Path) -> None:
 def test___invalid_results___are_rerun_a_bounded_number_of_times(tmp_path: Path) -> None:
     config = small_config(refinements={"max_reruns": 2})
     first = run_campaign(config, 7, tmp_path / "probe.sqlite")[1]
-    target = table(first, "SELECT law_hash FROM evaluations WHERE purpose = 'first' ORDER BY idx LIMIT 1")[0][0]
+    target = table(first, "SELECT law_hash FROM evaluations WHERE purpose = 'first' ORDER BY idx LIMIT 1")[0][
+        0
+    ]
     evaluator = FakeEvaluator(invalid=lambda task: task.law is not None and task.law.content_hash() == target)
     _, store, _ = run_campaign(config, 7, tmp_path / "c.sqlite", evaluator)
     attempts = table(
         store, f"SELECT purpose FROM evaluations WHERE law_hash = '{target}' AND generation = 1 ORDER BY idx"
     )
     assert attempts == [("first",), ("rerun",), ("rerun",)]
-    assert table(store, f"SELECT DISTINCT status FROM rankings WHERE law_hash = '{target}' AND generation = 1") == [
-        ("penalized_invalid",)
-    ]
+    assert table(
+        store, f"SELECT DISTINCT status FROM rankings WHERE law_hash = '{target}' AND generation = 1"
+    ) == [("penalized_invalid",)]
 
 
 def test___one_invalid_result___is_replaced_by_its_rerun(tmp_path: Path) -> None:
     seen: set[str] = set()
 
-    def first_attempt_invalid(task) -> bool:
+    def first_attempt_invalid(task: EvaluationTask) -> bool:
         if task.law is None or task.law.content_hash() in seen:
             return False
         seen.add(task.law.content_hash())
@@ -161,8 +174,11 @@ def test___harmonic_report___records_the_key_but_evaluates_both(tmp_path: Path) 
         stopping={"generations": 1},
     )
     _, store, evaluator = run_campaign(config, 10, tmp_path / "c.sqlite")
-    laws = table(store, "SELECT actuation_key FROM laws l JOIN individuals i ON i.law_hash = l.law_hash"
-                        " WHERE i.position < 2 ORDER BY i.position")
+    laws = table(
+        store,
+        "SELECT actuation_key FROM laws l JOIN individuals i ON i.law_hash = l.law_hash"
+        " WHERE i.position < 2 ORDER BY i.position",
+    )
     assert laws[0] == laws[1] and laws[0][0].startswith("act:")
     sent = {task.law.content_hash() for task in evaluator.sent if task.law is not None}
     hashes = table(store, "SELECT law_hash FROM individuals WHERE position < 2")
@@ -188,9 +204,13 @@ def test___campaign_seed___takes_the_best_law_of_an_earlier_store(tmp_path: Path
         " AND i.position = r.position WHERE r.generation = 3 AND r.rank = 1",
     )[0][0]
     earlier.close()
-    config = small_config("MIMFF", seeding={"expressions": [], "campaigns": [{"store": str(tmp_path / "earlier.sqlite")}]})
+    config = small_config(
+        "MIMFF", seeding={"expressions": [], "campaigns": [{"store": str(tmp_path / "earlier.sqlite")}]}
+    )
     _, store, _ = run_campaign(config, 13, tmp_path / "c.sqlite")
-    seeded = table(store, "SELECT law_json, operator FROM individuals WHERE generation = 1 AND position = 0")[0]
+    seeded = table(store, "SELECT law_json, operator FROM individuals WHERE generation = 1 AND position = 0")[
+        0
+    ]
     assert seeded[1] == "seed"
     from learner.preeval import CommandRunner
     from protocol.law import LawSpec
@@ -212,9 +232,15 @@ def test___too_many_seeds___is_a_config_error(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize(
     ("stopping", "generations"),
-    [({"generations": 2}, 2), ({"generations": 0, "max_evaluations": 60}, None), ({"generations": 9, "target_j": 0.99}, 1)],
+    [
+        ({"generations": 2}, 2),
+        ({"generations": 0, "max_evaluations": 60}, None),
+        ({"generations": 9, "target_j": 0.99}, 1),
+    ],
 )
-def test___stopping_criteria___end_the_campaign(tmp_path: Path, stopping: dict, generations: int | None) -> None:
+def test___stopping_criteria___end_the_campaign(
+    tmp_path: Path, stopping: dict[str, Any], generations: int | None
+) -> None:
     result, store, _ = run_campaign(small_config(stopping=stopping), 14, tmp_path / "c.sqlite")
     reason = table(store, "SELECT reason FROM stops")[0][0]
     if generations is not None:
@@ -232,7 +258,9 @@ def test___same_seed___gives_the_same_campaign_and_another_seed_does_not(tmp_pat
 
 
 @pytest.mark.parametrize("crash_after", [0, 1, 17, 40])
-def test___interrupted_campaign___resumes_to_the_uninterrupted_result(tmp_path: Path, crash_after: int) -> None:
+def test___interrupted_campaign___resumes_to_the_uninterrupted_result(
+    tmp_path: Path, crash_after: int
+) -> None:
     reference = snapshot(run_campaign(small_config(), 31, tmp_path / "ref.sqlite")[1])
     path = tmp_path / "c.sqlite"
     store = CampaignStore(path)
@@ -263,7 +291,9 @@ def test___resume_with_more_generations___continues_the_campaign(tmp_path: Path)
     result, store, evaluator = run_campaign(small_config(stopping={"generations": 5}), 43, path)
     assert result.generations == 5
     assert min(task.index for task in evaluator.sent) > 0
-    reference = snapshot(run_campaign(small_config(stopping={"generations": 5}), 43, tmp_path / "ref.sqlite")[1])
+    reference = snapshot(
+        run_campaign(small_config(stopping={"generations": 5}), 43, tmp_path / "ref.sqlite")[1]
+    )
     assert snapshot(store) == reference
 
 
@@ -274,7 +304,9 @@ def test___evaluator___is_bound_to_the_campaign_before_the_first_task(tmp_path: 
 
 
 def test___fake_landscape___is_what_the_campaign_ranks(tmp_path: Path) -> None:
-    result, store, _ = run_campaign(small_config(refinements={"reevaluate_top": 0}), 45, tmp_path / "c.sqlite")
+    result, store, _ = run_campaign(
+        small_config(refinements={"reevaluate_top": 0}), 45, tmp_path / "c.sqlite"
+    )
     rows = table(store, "SELECT law_hash, seed, j FROM evaluations WHERE kind = 'law'")
     assert all(j == law_j(law_hash, seed) for law_hash, seed, j in rows)
     assert result.best_cost == table(store, "SELECT best_cost FROM generations WHERE generation = 3")[0][0]
@@ -282,11 +314,25 @@ def test___fake_landscape___is_what_the_campaign_ranks(tmp_path: Path) -> None:
 
 def test___generation_zero_baseline___and_one_per_generation(tmp_path: Path) -> None:
     _, store, _ = run_campaign(small_config(), 46, tmp_path / "c.sqlite")
-    assert table(store, "SELECT generation FROM evaluations WHERE kind = 'baseline' ORDER BY idx") == [(0,), (2,), (3,)]
-    once = validate_config(merge_tables(preset_data("SIMFF"), {
-        "evolution": {"population": 12, "tournament": 4},
-        "timeline": {"settle_s": 0.1, "window_s": 1.0, "baseline_window_s": 1.0, "baseline_every_generation": False},
-        "stopping": {"generations": 3},
-    }))
+    assert table(store, "SELECT generation FROM evaluations WHERE kind = 'baseline' ORDER BY idx") == [
+        (0,),
+        (2,),
+        (3,),
+    ]
+    once = validate_config(
+        merge_tables(
+            preset_data("SIMFF"),
+            {
+                "evolution": {"population": 12, "tournament": 4},
+                "timeline": {
+                    "settle_s": 0.1,
+                    "window_s": 1.0,
+                    "baseline_window_s": 1.0,
+                    "baseline_every_generation": False,
+                },
+                "stopping": {"generations": 3},
+            },
+        )
+    )
     _, store, _ = run_campaign(once, 46, tmp_path / "once.sqlite")
     assert table(store, "SELECT COUNT(*) FROM evaluations WHERE kind = 'baseline'") == [(1,)]

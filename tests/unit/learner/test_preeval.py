@@ -14,15 +14,14 @@ from learner.preeval import (
     reads_only_harmonics,
     verdict_of,
 )
-from rt_loop.compile import compile_law
-
+from rt_loop.compile import CompiledLaw, compile_law
 from tests.unit.learner.campaign_fakes import unforced_cp
 
 H = [f"h{j}" for j in range(1, 10)]
 S = [f"s'{i}" for i in range(1, 13)] + ["s4"]
 
 
-def compiled(expression: str, inputs: list[str] = H, n_outputs: int = 1):
+def compiled(expression: str, inputs: list[str] = H, n_outputs: int = 1) -> CompiledLaw:
     return compile_law(law_from_expression(expression, inputs, n_outputs, literals_in_expression(expression)))
 
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from learner.periodic import periodic_grid, reachable_cases
-from learner.presets import canonical_name, preset_config
 from learner.lgp import law_from_expression, literals_in_expression
+from learner.periodic import periodic_grid, reachable_cases
 from learner.preeval import CommandRunner
+from learner.presets import canonical_name, preset_config
 from rt_loop.compile import compile_law
 
 H = [f"h{j}" for j in range(1, 10)]

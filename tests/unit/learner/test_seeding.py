@@ -2,29 +2,35 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import pytest
 
 from learner.lgp import LawShape, campaign_constants, law_from_expression, literals_in_expression
 from learner.preeval import CommandRunner
 from learner.seeding import adapt_law
+from protocol.law import LawSpec
 from rt_loop.compile import compile_law
-
 from tests.unit.learner.campaign_fakes import unforced_cp
 
 SISO = ("shat4_1", "shat4_2", "shat4_3", "shat4_4", "shat4_5", "sbar4", "s'4")
 
 
-def commands(law, samples: int = 3000) -> np.ndarray:
+def commands(law: LawSpec, samples: int = 3000) -> np.ndarray:
     return CommandRunner().commands(compile_law(law), np.ascontiguousarray(unforced_cp(8, samples)))
 
 
-def law(expression: str, inputs, constants=None, n_outputs: int = 1):
+def law(
+    expression: str, inputs: Sequence[str], constants: list[float] | None = None, n_outputs: int = 1
+) -> LawSpec:
     table = literals_in_expression(expression) if constants is None else constants
     return law_from_expression(expression, list(inputs), n_outputs, table)
 
 
-@pytest.mark.parametrize("expression", ["tanh(shat4_4) - 0.13", "tanh(tanh(s'4)) - 0.01", "sbar4 * s'4 + 0.001"])
+@pytest.mark.parametrize(
+    "expression", ["tanh(shat4_4) - 0.13", "tanh(tanh(s'4)) - 0.01", "sbar4 * s'4 + 0.001"]
+)
 def test___single_output_seed___drives_all_four_edges_alike(expression: str) -> None:
     literals = literals_in_expression(expression)
     constants = campaign_constants(np.random.default_rng(0), 6, extra_literals=literals)

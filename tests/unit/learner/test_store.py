@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sqlite3
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -12,7 +13,6 @@ from learner.errors import StoreError
 from learner.evaluators.base import Completed, EvaluationTask, Timeline
 from learner.store import CampaignStore
 from learner.traces import encode_trace
-
 from tests.unit.learner.campaign_fakes import fake_result
 
 TIMELINE = Timeline(0.1, 1.0, 1.0, 1.0)
@@ -24,7 +24,7 @@ def completed(index: int, with_trace: bool = True) -> Completed:
     return Completed(index, fake_result(task, None), trace, None, "test")
 
 
-def context(index: int) -> dict:
+def context(index: int) -> dict[str, Any]:
     return {"kind": "baseline", "purpose": "baseline", "generation": 0, "seed": index}
 
 
@@ -89,4 +89,7 @@ def test___elapsed_time___sums_over_runs(tmp_path: Path) -> None:
     assert first > 0
     store.begin_run("second", "fake")
     assert store.elapsed_s() >= first
-    assert [tuple(r) for r in store.query("SELECT command FROM runs ORDER BY run")] == [("first",), ("second",)]
+    assert [tuple(r) for r in store.query("SELECT command FROM runs ORDER BY run")] == [
+        ("first",),
+        ("second",),
+    ]

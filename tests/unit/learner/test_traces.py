@@ -15,7 +15,8 @@ def test___trace___round_trips() -> None:
     blob = encode_trace(cp, commands, start_sample=7, level=6)
     assert blob.start_sample == 7 and (blob.n_samples, blob.n_channels) == (300, 16)
     assert np.array_equal(blob.cp_array(), cp.astype(np.float32))
-    assert np.array_equal(blob.commands_array(), commands.astype(np.uint8))
+    decoded = blob.commands_array()
+    assert decoded is not None and np.array_equal(decoded, commands.astype(np.uint8))
     assert encode_trace(cp).commands_array() is None
 
 
@@ -23,4 +24,4 @@ def test___bad_shapes___are_rejected() -> None:
     with pytest.raises(ValueError, match="N x channels"):
         encode_trace(np.zeros(5))
     with pytest.raises(ValueError, match="commands must be 5 x 4"):
-        encode_trace(np.zeros((5, 16)), np.zeros((5, 3)))
+        encode_trace(np.zeros((5, 16)), np.zeros((5, 3), dtype=np.uint8))

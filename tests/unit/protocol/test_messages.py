@@ -53,12 +53,30 @@ FEEDBACK = LawSpec(
 
 def _result() -> EvaluationResult:
     return EvaluationResult(
-        law_hash=FEEDBACK.content_hash(), j=0.7, mean_cp=-0.14, mean_cp_per_tap=[-0.14] * 16,
-        baseline_mean_cp=-0.2, baseline_id="b", window_s=1.0, window_samples=2000, settle_s=0.2, rest_s=0.0,
-        duty_cycle=[0.3] * 4, switch_count=[10] * 4, nan_holds=0, guard_deferrals=2,
-        timing=TimingStats(clock="software", ticks=2000, lateness_p50_us=1.0, missed_deadlines=0, late_samples=0),
-        q_pa=137.8, calibration_hash="c" * 16, started_utc=datetime(2025, 5, 1, 12, tzinfo=UTC),
-        first_sample_index=42, software_version="1", daq="sim", diagnostics={"c_mu": 0.01},
+        law_hash=FEEDBACK.content_hash(),
+        j=0.7,
+        mean_cp=-0.14,
+        mean_cp_per_tap=[-0.14] * 16,
+        baseline_mean_cp=-0.2,
+        baseline_id="b",
+        window_s=1.0,
+        window_samples=2000,
+        settle_s=0.2,
+        rest_s=0.0,
+        duty_cycle=[0.3] * 4,
+        switch_count=[10] * 4,
+        nan_holds=0,
+        guard_deferrals=2,
+        timing=TimingStats(
+            clock="software", ticks=2000, lateness_p50_us=1.0, missed_deadlines=0, late_samples=0
+        ),
+        q_pa=137.8,
+        calibration_hash="c" * 16,
+        started_utc=datetime(2025, 5, 1, 12, tzinfo=UTC),
+        first_sample_index=42,
+        software_version="1",
+        daq="sim",
+        diagnostics={"c_mu": 0.01},
     )
 
 
@@ -77,22 +95,48 @@ REQUESTS = [
 
 REPLIES = [
     Welcome(
-        id=1, session="s", loop_id="l", software_version="1", state="IDLE",
+        id=1,
+        session="s",
+        loop_id="l",
+        software_version="1",
+        state="IDLE",
         rig=RigDescription(
-            name="r", daq="sim", sample_rate_hz=2000, n_sensors=16, feedback_sensors=[1, 2], actuators=["top"],
-            valve_lines=["Dev1/port0/line0"], calibration_hash="c", q_kind="constant", q_pa=137.8,
+            name="r",
+            daq="sim",
+            sample_rate_hz=2000,
+            n_sensors=16,
+            feedback_sensors=[1, 2],
+            actuators=["top"],
+            valve_lines=["Dev1/port0/line0"],
+            calibration_hash="c",
+            q_kind="constant",
+            q_pa=137.8,
         ),
         limits=Limits(
-            max_instructions=256, max_message_bytes=1 << 20, queue_depth=4, max_window_s=600.0,
-            min_baseline_window_s=10.0, max_replay_ticks=1000, operators=["+"],
+            max_instructions=256,
+            max_message_bytes=1 << 20,
+            queue_depth=4,
+            max_window_s=600.0,
+            min_baseline_window_s=10.0,
+            max_replay_ticks=1000,
+            operators=["+"],
         ),
-        clock="software", realtime_granted=False, rest_s=1.0, default_settle_s=0.5, default_window_s=10.0,
-        heartbeat_interval_s=0.5, lease_timeout_s=5.0, unacked=["a"],
+        clock="software",
+        realtime_granted=False,
+        rest_s=1.0,
+        default_settle_s=0.5,
+        default_window_s=10.0,
+        heartbeat_interval_s=0.5,
+        lease_timeout_s=5.0,
+        unacked=["a"],
     ),
     Accepted(id=2, eval_id="e1", queue_position=1),
     Rejected(id=3, code=ErrorCode.QUEUE_FULL, message="full", eval_id="e3"),
     ResultMessage(
-        id=2, result_id="r1", eval_id="e1", result=_result(),
+        id=2,
+        result_id="r1",
+        eval_id="e1",
+        result=_result(),
         unforced_cp=ArrayPayload(dtype="float32", shape=[16, 2], data=bytes(16 * 2 * 4)),
     ),
     Status(id=5, state="IDLE", queued=["e2"], run_timing=TimingStats(clock="unpaced", ticks=5)),
@@ -103,8 +147,8 @@ REPLIES = [
 
 
 def test___every_type___is_listed_once_per_direction() -> None:
-    assert {m.type for m in REQUESTS} == REQUEST_TYPES
-    assert {m.type for m in REPLIES} == REPLY_TYPES
+    assert {getattr(m, "type") for m in REQUESTS} == REQUEST_TYPES  # noqa: B009
+    assert {getattr(m, "type") for m in REPLIES} == REPLY_TYPES  # noqa: B009
 
 
 @pytest.mark.parametrize("message", REQUESTS, ids=lambda m: m.type)
@@ -156,8 +200,10 @@ def test___map_with_non_string_keys___is_bad_encoding() -> None:
         ({"v": 1, "type": "status", "id": 1, "extra": 0}, ErrorCode.INVALID_MESSAGE),
         ({"v": 1, "type": "hello", "id": 1}, ErrorCode.INVALID_MESSAGE),
         ({"v": 1, "type": "evaluate", "id": 1, "eval_id": "e"}, ErrorCode.INVALID_MESSAGE),
-        ({"v": 1, "type": "evaluate", "id": 1, "eval_id": "e", "replay": b"\x00" * 4, "window_s": -1},
-         ErrorCode.INVALID_MESSAGE),
+        (
+            {"v": 1, "type": "evaluate", "id": 1, "eval_id": "e", "replay": b"\x00" * 4, "window_s": -1},
+            ErrorCode.INVALID_MESSAGE,
+        ),
     ],
 )
 def test___bad_envelope_or_fields___get_their_code(fields: dict[str, object], code: ErrorCode) -> None:
@@ -194,7 +240,8 @@ def test___invalid_law___is_invalid_law_with_the_reason(law: dict[str, object], 
 def test___law_longer_than_the_loop_allows___is_invalid_law() -> None:
     law = LawSpec(instructions=[(0, 0, 0, 1)] * 20, inputs=["h1"])
     data = codec.encode(Evaluate(id=1, eval_id="e", law=law))
-    assert codec.decode_request(data, max_instructions=20).law == law
+    decoded = codec.decode_request(data, max_instructions=20)
+    assert isinstance(decoded, Evaluate) and decoded.law == law
     error = _code(data, max_instructions=19)
     assert error.code is ErrorCode.INVALID_LAW and "maximum of 19" in error.message
 
@@ -235,7 +282,9 @@ def test___any_bytes___decode_or_raise_protocol_error(data: bytes) -> None:
 @settings(max_examples=100, deadline=None)
 @given(
     st.dictionaries(
-        st.sampled_from(["v", "type", "id", "eval_id", "law", "replay", "window_s", "client_id", "result_id"]),
+        st.sampled_from(
+            ["v", "type", "id", "eval_id", "law", "replay", "window_s", "client_id", "result_id"]
+        ),
         st.one_of(st.none(), st.integers(-3, 3), st.text(max_size=5), st.binary(max_size=8), st.floats()),
     )
 )

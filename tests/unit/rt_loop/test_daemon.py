@@ -100,8 +100,12 @@ def test___transitions___follow_the_timeline_and_are_logged(tmp_path: Path) -> N
         daemon.run(max_ticks=200)
     moves = [(e["from_state"], e["to_state"]) for e in logs if e["event"] == "transition"]
     assert moves == [
-        ("IDLE", "REST"), ("REST", "BASELINE"), ("BASELINE", "IDLE"),
-        ("IDLE", "REST"), ("REST", "EVALUATING"), ("EVALUATING", "IDLE"),
+        ("IDLE", "REST"),
+        ("REST", "BASELINE"),
+        ("BASELINE", "IDLE"),
+        ("IDLE", "REST"),
+        ("REST", "EVALUATING"),
+        ("EVALUATING", "IDLE"),
     ]
 
 
@@ -151,8 +155,10 @@ def test___evaluate_behind_a_queued_baseline___is_accepted(tmp_path: Path) -> No
     ("message", "code"),
     [
         (Evaluate(id=5, eval_id="b", law=ALWAYS_ON), ErrorCode.DUPLICATE_EVAL_ID),
-        (Evaluate(id=5, eval_id="x", law=LawSpec(instructions=[(0, 0, 6, 1)], inputs=["s'13"])),
-         ErrorCode.INPUT_UNAVAILABLE),
+        (
+            Evaluate(id=5, eval_id="x", law=LawSpec(instructions=[(0, 0, 6, 1)], inputs=["s'13"])),
+            ErrorCode.INPUT_UNAVAILABLE,
+        ),
         (Evaluate(id=5, eval_id="x", law=ALWAYS_ON, window_s=700.0), ErrorCode.OUT_OF_RANGE),
         (Evaluate(id=5, eval_id="x", replay=b"\x01" * 4 * 1_300_000), ErrorCode.INVALID_REPLAY),
         (Baseline(id=5, eval_id="x", window_s=0.01), ErrorCode.OUT_OF_RANGE),
@@ -161,7 +167,9 @@ def test___evaluate_behind_a_queued_baseline___is_accepted(tmp_path: Path) -> No
     ],
     ids=["duplicate", "input", "window", "replay", "baseline", "trace", "reset"],
 )
-def test___bad_requests___are_rejected_with_their_code(tmp_path: Path, message: object, code: ErrorCode) -> None:
+def test___bad_requests___are_rejected_with_their_code(
+    tmp_path: Path, message: object, code: ErrorCode
+) -> None:
     daemon = make_daemon(tmp_path, max_message_bytes=1 << 23)
     send(daemon, Hello(id=1, client_id="t"))
     send(daemon, Baseline(id=2, eval_id="b"))
@@ -271,32 +279,32 @@ def test___saturated_sensor___invalidates_and_repeated_invalid_results_fault(tmp
     assert daemon.state is not LoopState.FAULT
     evaluate(daemon, ALWAYS_ON, eval_id="e2")
     daemon.run(max_ticks=10)
-    assert daemon.state is LoopState.FAULT and "invalid results in a row" in (daemon.fault_reason or "")
+    assert daemon.state.value == "FAULT" and "invalid results in a row" in (daemon.fault_reason or "")
 
 
 def test___missed_deadlines___invalidate_and_past_the_limit_fault(tmp_path: Path) -> None:
     import time
 
     daq = RecordingDaq()
-    daemon = make_daemon(tmp_path, daq, paced=True, freeze_gc=False, fault_missed_per_window=10)
+    daemon = make_daemon(tmp_path, daq, paced=True, freeze_gc=False, fault_missed_per_window=60)
     send(daemon, Hello(id=1, client_id="t"))
     send(daemon, Baseline(id=2, eval_id="b"))
     send(daemon, Evaluate(id=3, eval_id="e", law=ALWAYS_ON))
     original = daq.read_into
-    stalls = []
+    stalls: list[int] = []
 
     def stalling(volts: np.ndarray) -> int:
         if daemon.state is LoopState.EVALUATING and daemon.phase == "window" and not stalls:
             stalls.append(daq.reads)
-            time.sleep(0.010)
+            time.sleep(0.050)  # 100 periods: far beyond what this machine's noise stalls
         return original(volts)
 
     daq.read_into = stalling  # type: ignore[method-assign]
     daemon.run(max_ticks=600)
     result = next(r for r in results(daemon) if r.eval_id == "e").result
     assert result.timing.clock == "software"
-    assert result.timing.missed_deadlines >= 15
-    assert result.timing.lateness_max_us >= 9000
+    assert result.timing.missed_deadlines >= 90
+    assert result.timing.lateness_max_us >= 49_000
     assert not result.valid and "missed deadlines" in result.invalid_reasons[0]
     assert daemon.state is LoopState.FAULT and "missed deadlines" in (daemon.fault_reason or "")
 

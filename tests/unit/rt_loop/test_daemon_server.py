@@ -78,7 +78,9 @@ def _dealer(context: Sockets, daemon: LoopDaemon) -> zmq.Socket[Any]:
 _BACKLOG: dict[int, list[Reply]] = {}
 
 
-def _replies(daemon: LoopDaemon, socket: zmq.Socket[Any], want: int = 1, max_ticks: int = 20_000) -> list[Reply]:
+def _replies(
+    daemon: LoopDaemon, socket: zmq.Socket[Any], want: int = 1, max_ticks: int = 20_000
+) -> list[Reply]:
     """Tick until ``want`` non-heartbeat messages arrived on ``socket`` (bounded); extras stay queued."""
     got = _BACKLOG.setdefault(id(socket), [])
     ran = 0
@@ -121,14 +123,40 @@ def test___request_without_a_lease___is_refused_no_lease(daemon: LoopDaemon, con
     ("frames", "code"),
     [
         ([b"\x00garbage\xff"], ErrorCode.BAD_ENCODING),
-        ([b"", codec.encode_map({"v": 7, "type": "hello", "id": 1, "client_id": "a"})], ErrorCode.UNSUPPORTED_VERSION),
+        (
+            [b"", codec.encode_map({"v": 7, "type": "hello", "id": 1, "client_id": "a"})],
+            ErrorCode.UNSUPPORTED_VERSION,
+        ),
         ([codec.encode_map({"v": 1, "type": "fly", "id": 1})], ErrorCode.UNKNOWN_TYPE),
         ([codec.encode(Evaluate(id=1, eval_id="e", replay=b"\x00" * 9000))], ErrorCode.MESSAGE_TOO_LARGE),
-        ([codec.encode_map({"v": 1, "type": "evaluate", "id": 1, "eval_id": "e",
-                            "law": {"instructions": [[0, 0, 0, 0]], "inputs": ["h1"], "constants": [1.0]}})],
-         None),
-        ([codec.encode_map({"v": 1, "type": "evaluate", "id": 1, "eval_id": "e",
-                            "law": {"instructions": [[0, 0, 0, 5]], "inputs": ["h1"]}})], ErrorCode.INVALID_LAW),
+        (
+            [
+                codec.encode_map(
+                    {
+                        "v": 1,
+                        "type": "evaluate",
+                        "id": 1,
+                        "eval_id": "e",
+                        "law": {"instructions": [[0, 0, 0, 0]], "inputs": ["h1"], "constants": [1.0]},
+                    }
+                )
+            ],
+            None,
+        ),
+        (
+            [
+                codec.encode_map(
+                    {
+                        "v": 1,
+                        "type": "evaluate",
+                        "id": 1,
+                        "eval_id": "e",
+                        "law": {"instructions": [[0, 0, 0, 5]], "inputs": ["h1"]},
+                    }
+                )
+            ],
+            ErrorCode.INVALID_LAW,
+        ),
     ],
     ids=["garbage", "version", "type", "oversized", "no-lease", "law"],
 )
@@ -165,10 +193,10 @@ def test___lease_lapse___finishes_the_running_job_keeps_its_result_drops_the_que
             assert time.monotonic() < lapse_by
             daemon.run(max_ticks=50)
         assert daemon.current is not None and daemon.current.eval_id == "e1" and not daemon.queue
-        while daemon.state is not LoopState.IDLE:
+        while daemon.state.value != "IDLE":
             daemon.run(max_ticks=500)
         daemon.run(max_ticks=200)
-        assert daemon.state is LoopState.IDLE and len(daemon.spool) == 2
+        assert daemon.state.value == "IDLE" and len(daemon.spool) == 2
         assert not daemon.daq.latch.any()  # type: ignore[attr-defined]
         second = _dealer(context, daemon)
         welcome = _ask(daemon, second, codec.encode(Hello(id=5, client_id="b")))
@@ -205,5 +233,7 @@ def test___same_client_id___takes_the_lease_back_at_once(daemon: LoopDaemon, con
     assert welcome.running == "b" or welcome.unacked
     result = next(r for r in _replies(daemon, new) if isinstance(r, ResultMessage))
     assert result.eval_id == "b"
-    law = _ask(daemon, new, codec.encode(Evaluate(id=4, eval_id="e", law=LawSpec(instructions=[], inputs=["h1"]))))
+    law = _ask(
+        daemon, new, codec.encode(Evaluate(id=4, eval_id="e", law=LawSpec(instructions=[], inputs=["h1"])))
+    )
     assert law.type == "accepted"

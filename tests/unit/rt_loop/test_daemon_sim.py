@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +22,7 @@ class SpyDaq(SimulatedDaq):
         super().__init__(RIG, seed=3)
         self.lines: list[tuple[int, ...]] = []
         self.states: list[str] = []
-        self.state_of = lambda: "?"
+        self.state_of: Callable[[], str] = lambda: "?"
 
     def write(self, lines: NDArray[np.uint8]) -> None:
         super().write(lines)
@@ -42,7 +43,7 @@ def _run_lengths(column: NDArray[np.int64]) -> list[int]:
 @pytest.fixture
 def spy(tmp_path: Path) -> tuple[SpyDaq, object]:
     daq = SpyDaq()
-    daemon = make_daemon(tmp_path, daq, window_s=0.3, min_baseline_window_s=0.3)
+    daemon = make_daemon(tmp_path, daq, window_s=0.3, min_baseline_window_s=0.3, fused_sim=False)
     daq.state_of = lambda: daemon.state.value
     hello_and_baseline(daemon, window_s=0.3)
     return daq, daemon
@@ -78,3 +79,38 @@ def test___periodic_forcing_on_the_plant___lowers_j(spy: tuple[SpyDaq, object]) 
     assert result.diagnostics["c_mu"] > 0
     assert daemon.state is LoopState.IDLE  # type: ignore[attr-defined]
     assert daq.lines[-1] == (0, 0, 0, 0)
+
+
+@pytest.mark.parametrize(
+    "law",
+    [
+        LawSpec(instructions=[(0, 0, 0, 1)], inputs=["h7"]),
+        LawSpec(
+            instructions=[(3, 3, 6, 12), (12, 12, 6, 12), (12, 13, 1, 12)],
+            constants=[0.1],
+            inputs=[f"s'{i}" for i in range(1, 13)],
+        ),
+    ],
+    ids=["periodic", "feedback"],
+)
+def test___fused_tick___gives_the_same_results_as_three_calls(tmp_path: Path, law: LawSpec) -> None:
+    outcomes = []
+    for fused in (True, False):
+        daq = SimulatedDaq(RIG, seed=11)
+        daemon = make_daemon(
+            tmp_path / str(fused), daq, fused_sim=fused, window_s=0.2, min_baseline_window_s=0.2
+        )
+        assert (daemon.fused is not None) is fused
+        hello_and_baseline(daemon, window_s=0.2)
+        result = evaluate(daemon, law).result
+        outcomes.append(
+            (
+                result.mean_cp,
+                result.mean_cp_per_tap,
+                result.duty_cycle,
+                result.switch_count,
+                result.diagnostics,
+                tuple(daq.latched_lines),
+            )
+        )
+    assert outcomes[0] == outcomes[1]

@@ -1,0 +1,148 @@
+"""Campaign benchmark: a 5-generation SIMFF campaign of 50 with the paper's re-evaluations.
+
+In-process, through a 2-worker pool and through a loop process (simulated DAQ, unpaced),
+JIT cache warm and start-up times excluded (printed apart). Learner overhead per
+generation = generation wall time minus time waiting on the evaluator, expression
+rendering excluded (the campaigns run with rendering off; its cost is printed apart).
+
+    python bench/campaign.py [--generations 5] [--population 50] [--seed 1] [--skip-loop]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+
+def _config(population: int, generations: int) -> Any:
+    from learner.config import merge_tables, validate_config
+    from learner.presets import preset_data
+
+    data = merge_tables(preset_data("SIMFF"), {"evolution": {"population": population},
+                                               "stopping": {"generations": generations}})
+    return validate_config(data)
+
+
+def _campaign(config: Any, seed: int, path: Path, evaluator: Any) -> tuple[float, Any, Any]:
+    from learner.engine import Campaign
+    from learner.store import CampaignStore
+
+    store = CampaignStore(path, durable=evaluator.durable)
+    campaign = Campaign(config, seed, store, evaluator, render_expressions=False)
+    started = time.perf_counter()
+    result = campaign.run()
+    wall = time.perf_counter() - started
+    store.close()
+    return wall, result, campaign
+
+
+def _evaluation_ms(repeats: int) -> tuple[float, float]:
+    """One SIMFF law evaluation (10 s window) as the campaign runs it, and bare."""
+    from learner.evaluators.base import BaselineRef, EvaluationTask, Timeline
+    from learner.evaluators.batch_worker import run_task, warm_up
+    from learner.lgp import law_from_expression, literals_in_expression
+    from rt_loop import batch
+
+    warm_up()
+    expression = "h5/h8 - 0.622"
+    harmonics = [f"h{j}" for j in range(1, 10)]
+    law = law_from_expression(expression, harmonics, 1, literals_in_expression(expression))
+    timeline = Timeline(0.5, 10.0, 1.0, 10.0)
+    task = EvaluationTask(index=0, kind="law", seed=1, timeline=timeline, law=law,
+                          baseline=BaselineRef(-0.2, "bench"), short_trace_samples=2000)
+    run_task(task)
+    batch.evaluate_law(law, 1, timeline, baseline_mean_cp=-0.2)
+    with_trace, bare = [], []
+    for seed in range(repeats):
+        started = time.perf_counter()
+        run_task(EvaluationTask(index=seed, kind="law", seed=seed, timeline=timeline, law=law,
+                                baseline=BaselineRef(-0.2, "bench"), short_trace_samples=2000))
+        with_trace.append(time.perf_counter() - started)
+        started = time.perf_counter()
+        batch.evaluate_law(law, seed, timeline, baseline_mean_cp=-0.2)
+        bare.append(time.perf_counter() - started)
+    return 1e3 * statistics.median(with_trace), 1e3 * statistics.median(bare)
+
+
+def _render_s(path: Path) -> tuple[float, int]:
+    from learner.engine import render_pending_expressions
+    from learner.store import CampaignStore
+
+    store = CampaignStore(path)
+    started = time.perf_counter()
+    count = render_pending_expressions(store)
+    store.close()
+    return time.perf_counter() - started, count
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--generations", type=int, default=5)
+    parser.add_argument("--population", type=int, default=50)
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--skip-loop", action="store_true")
+    args = parser.parse_args()
+
+    from learner.evaluators.inprocess import InProcessEvaluator
+    from learner.evaluators.pool import PoolEvaluator
+
+    config = _config(args.population, args.generations)
+    with_trace_ms, bare_ms = _evaluation_ms(20)
+    print(f"evaluation_inprocess_ms: {with_trace_ms:.2f}")
+    print(f"evaluation_inprocess_bare_ms: {bare_ms:.2f}")
+    with tempfile.TemporaryDirectory(prefix="lgpc-bench-") as folder:
+        root = Path(folder)
+        wall, result, campaign = _campaign(config, args.seed, root / "inprocess.sqlite", InProcessEvaluator())
+        overheads = [report.overhead_s for report in campaign.reports]
+        print(f"campaign_simff_5gen_inprocess_s: {wall:.2f}")
+        print(f"campaign_inprocess_evaluations: {result.evaluations}")
+        print(f"campaign_inprocess_evaluations_per_s: {result.evaluations / wall:.1f}")
+        print(f"campaign_inprocess_best_j: {result.best_cost:.4f}")
+        alone = result.evaluations * with_trace_ms / 1e3
+        print(f"campaign_inprocess_vs_evaluations_alone: {wall / alone:.2f}")
+        print(f"learner_overhead_ms_per_generation: {1e3 * statistics.mean(overheads):.1f}")
+        print(f"learner_overhead_ms_max_generation: {1e3 * max(overheads):.1f}")
+        print(f"store_commit_ms_per_generation: {1e3 * campaign.ledger.stats.commit_s / len(overheads):.1f}")
+        render, rendered = _render_s(root / "inprocess.sqlite")
+        print(f"expression_rendering_s: {render:.2f} ({rendered} laws, outside the figures above)")
+
+        started = time.perf_counter()
+        pool = PoolEvaluator(args.workers)
+        print(f"pool_startup_s: {time.perf_counter() - started:.2f}")
+        try:
+            wall, result, _ = _campaign(config, args.seed, root / "pool.sqlite", pool)
+        finally:
+            pool.close()
+        print(f"campaign_simff_5gen_pool_s: {wall:.2f}")
+        print(f"campaign_pool_evaluations_per_s: {result.evaluations / wall:.1f}")
+
+        if not args.skip_loop:
+            from learner.evaluators.loop import LoopEvaluator
+            from learner.loop_process import LoopProcess
+
+            started = time.perf_counter()
+            loop = LoopProcess(root / "loop", extra=["--rest-s", str(config.timeline.rest_s)])
+            print(f"loop_startup_s: {time.perf_counter() - started:.2f}")
+            evaluator = LoopEvaluator([loop.endpoint])
+            try:
+                wall, result, campaign = _campaign(config, args.seed, root / "loop.sqlite", evaluator)
+            finally:
+                evaluator.close()
+                status = loop.stop()
+            print(f"campaign_simff_5gen_loop_s: {wall:.2f}")
+            print(f"campaign_loop_evaluations: {result.evaluations}")
+            print(f"campaign_loop_evaluations_per_s: {result.evaluations / wall:.1f}")
+            print(f"campaign_loop_learner_overhead_ms_per_generation: "
+                  f"{1e3 * statistics.mean(r.overhead_s for r in campaign.reports):.1f}")
+            print(f"loop_exit_status: {status}")
+
+
+if __name__ == "__main__":
+    main()

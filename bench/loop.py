@@ -1,0 +1,203 @@
+"""Loop benchmark: the machine's timing floor, then the paced 2 kHz loop on the simulated plant.
+
+Run: python bench/loop.py --seconds S
+
+1. floor: an empty sleep-then-spin loop of S seconds on the loop's CPU (SCHED_FIFO if granted);
+2. loop: ``python -m rt_loop loop --daq sim`` paced at 2 kHz for S seconds, evaluating the
+   30-instruction law (a) back to back (queue kept two deep), each ``evaluate`` timed to its
+   ``accepted``; the loop's own histograms (every tick, every state) come back in ``status``.
+A busy process pinned to the other CPU loads the machine during both phases, so the floor and
+the loop see the same conditions. Prints ``figure: value`` lines.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import numpy as np
+
+from bench._laws import law_a
+from protocol import codec
+from protocol.messages import Evaluate
+from rt_loop.client import LoopClient
+from rt_loop.compile import compile_law
+from rt_loop.realtime import apply_realtime, default_cpu, drop_realtime
+from rt_loop.timing import run_floor
+
+PERIOD_NS = 500_000
+MARGIN_NS = 100_000
+LOAD = "import os, sys\nos.sched_setaffinity(0, {int(sys.argv[1])})\nwhile True:\n    pass\n"
+
+
+def _figure(name: str, value: float | int) -> None:
+    print(f"{name}: {value:.3f}" if isinstance(value, float) else f"{name}: {value}", flush=True)
+
+
+def _start_load(cpu: int | None) -> subprocess.Popen[bytes] | None:
+    cpus = sorted(os.sched_getaffinity(0))
+    others = [c for c in cpus if c != cpu]
+    if not others:
+        return None
+    return subprocess.Popen([sys.executable, "-c", LOAD, str(others[0])])
+
+
+def floor(seconds: float, cpu: int | None) -> None:
+    """The empty clock loop, then the in-process handling figure, both as the loop would run."""
+    report = apply_realtime(enabled=True, priority=80, cpu=cpu, mlock=False, timer_slack_ns=1)
+    granted = report.granted
+    try:
+        stats = run_floor(seconds, PERIOD_NS, MARGIN_NS)
+        handling_in_process()
+    finally:
+        drop_realtime(report)
+        os.sched_setaffinity(0, set(range(os.cpu_count() or 1)))
+    lateness = stats.lateness
+    _figure("floor_ticks", stats.ticks)
+    _figure("floor_sched_fifo", int(granted))
+    _figure("floor_lateness_p50_us", lateness.quantile_us(0.5))
+    _figure("floor_lateness_p99_us", lateness.quantile_us(0.99))
+    _figure("floor_lateness_p999_us", lateness.quantile_us(0.999))
+    _figure("floor_lateness_max_us", lateness.max_us)
+    _figure("floor_missed_per_1e6_ticks", stats.missed * 1e6 / max(stats.ticks, 1))
+
+
+def handling_in_process(repeats: int = 2000) -> None:
+    """Decode + validate + compile of one ``evaluate`` of law (a), in this process (no loop)."""
+    payload = codec.encode(Evaluate(id=1, eval_id="bench", law=law_a(), window_s=1.0))
+    times = np.empty(repeats)
+    for n in range(repeats):
+        start = time.perf_counter_ns()
+        request = codec.decode_request(payload, max_instructions=256)
+        assert isinstance(request, Evaluate) and request.law is not None
+        compile_law(request.law)
+        times[n] = (time.perf_counter_ns() - start) / 1000
+    _figure("decode_validate_compile_p50_us", float(np.percentile(times, 50)))
+    _figure("decode_validate_compile_p99_us", float(np.percentile(times, 99)))
+
+
+def loop(seconds: float, cpu: int | None, workdir: Path) -> None:
+    """The paced loop with the simulated plant and law (a), kept busy for ``seconds``."""
+    ready = workdir / "ready"
+    command = [
+        sys.executable,
+        "-m",
+        "rt_loop",
+        "loop",
+        "--daq",
+        "sim",
+        "--endpoint",
+        "tcp://127.0.0.1:*",
+        "--ready-file",
+        str(ready),
+        "--rest-s",
+        "0",
+        "--min-baseline-window-s",
+        "1",
+        "--spool-dir",
+        str(workdir / "spool"),
+        "--trace-dir",
+        str(workdir / "traces"),
+        "--log-level",
+        "warning",
+        "--set",
+        "max_missed_per_window=1000000000",
+        "--set",
+        "fault_missed_per_window=1000000000",
+    ]
+    if cpu is not None:
+        command += ["--cpu", str(cpu)]
+    with open(workdir / "loop.log", "wb") as log:
+        process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)
+    try:
+        while not ready.exists():
+            if process.poll() is not None:
+                raise SystemExit(f"loop exited {process.returncode}: {(workdir / 'loop.log').read_text()}")
+            time.sleep(0.05)
+        with LoopClient("bench", timeout_s=30) as client:
+            client.connect(ready.read_text().strip())
+            client.hello()
+            client.wait_result(client.baseline(window_s=1.0, settle_s=0.2), 60)
+            law = law_a()
+            rtt_ms: list[float] = []
+            results = []
+            end = time.monotonic() + seconds
+            pending: list[str] = []
+            while time.monotonic() < end or pending:
+                while len(pending) < 2 and time.monotonic() < end:
+                    start = time.perf_counter()
+                    pending.append(client.submit(law, window_s=0.5, settle_s=0.1))
+                    rtt_ms.append((time.perf_counter() - start) * 1e3)
+                message = client.poll_result(30)
+                if message is None:
+                    raise SystemExit("no result within 30 s")
+                pending.remove(message.eval_id)
+                results.append(message.result)
+                client.ack(message.result_id)
+            status = client.status()
+            client.bye()
+    finally:
+        process.terminate()
+        process.wait(30)
+    every, window = status.run_timing, status.window_timing
+    assert every is not None and window is not None
+    _figure("loop_ticks", every.ticks)
+    _figure("window_ticks", window.ticks)
+    _figure("evaluations", len(results))
+    _figure("windows_with_missed_deadlines", sum(r.timing.missed_deadlines > 0 for r in results))
+    # headline figures: the ticks of the evaluation windows (what every result reports)
+    _figure("wake_lateness_p50_us", window.lateness_p50_us)
+    _figure("wake_lateness_p99_us", window.lateness_p99_us)
+    _figure("wake_lateness_p999_us", window.lateness_p999_us)
+    _figure("wake_lateness_max_us", window.lateness_max_us)
+    _figure("missed_per_1e6_ticks", window.missed_deadlines * 1e6 / max(window.ticks, 1))
+    _figure("compute_p50_us", window.compute_p50_us)
+    _figure("compute_p99_us", window.compute_p99_us)
+    _figure("compute_max_us", window.compute_max_us)
+    # every tick, including rest and idle, where results are spooled (fsync) with the valves OFF
+    _figure("all_ticks_lateness_p999_us", every.lateness_p999_us)
+    _figure("all_ticks_lateness_max_us", every.lateness_max_us)
+    _figure("all_ticks_missed_per_1e6_ticks", every.missed_deadlines * 1e6 / max(every.ticks, 1))
+    _figure("all_ticks_compute_p99_us", every.compute_p99_us)
+    _figure("chore_max_ms", status.chore_max_us / 1e3)
+    _figure("accept_rtt_p50_ms", float(np.percentile(rtt_ms, 50)))
+    _figure("accept_rtt_ms", float(np.percentile(rtt_ms, 99)))
+    _figure("accept_rtt_max_ms", max(rtt_ms))
+    _figure("handle_message_p99_us", status.handle_p99_us_by_type.get("evaluate", 0.0))
+    _figure("handle_evaluate_count", status.handle_count_by_type.get("evaluate", 0))
+    for kind, value in sorted(status.handle_p99_us_by_type.items()):
+        _figure(f"handle_{kind}_p99_us", value)
+    _figure("handle_any_max_us", status.handle_max_us)
+    _figure("messages_handled", status.messages_handled)
+    _figure("sched_fifo", int(status.realtime_granted))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=20.0, help="length of each phase")
+    parser.add_argument("--cpu", type=int, default=None, help="CPU of the loop (default: the last)")
+    args = parser.parse_args()
+    cpu = args.cpu if args.cpu is not None else default_cpu()
+    load = _start_load(cpu)
+    try:
+        _figure("seconds", args.seconds)
+        _figure("cpu", -1 if cpu is None else cpu)
+        _figure("load_process", int(load is not None))
+        floor(args.seconds, cpu)
+        with tempfile.TemporaryDirectory(prefix="lgpc-bench-loop-") as workdir:
+            loop(args.seconds, cpu, Path(workdir))
+    finally:
+        if load is not None:
+            load.kill()
+            load.wait()
+
+
+if __name__ == "__main__":
+    main()
