@@ -50,8 +50,8 @@ def test___killed_at_several_points___resumes_to_the_uninterrupted_campaign(tmp_
     assert counts == sorted(counts) and counts[-1] < total
     terminated = subprocess.Popen(campaign(config, store), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     kill_when(terminated, store, int(0.9 * total), signum=signal.SIGTERM)
-    assert terminated.returncode == 130
-    assert terminated.stderr is not None and b"run the same command again to resume" in terminated.stderr.read()
+    _, err = terminated.communicate(timeout=60)
+    assert terminated.returncode == 130 and b"run the same command again to resume" in err
     resumed = subprocess.run(campaign(config, store), capture_output=True, timeout=300)
     assert resumed.returncode == 0, resumed.stderr.decode()[-2000:]
 
