@@ -81,6 +81,7 @@ def build_parser() -> argparse.ArgumentParser:
     report = sub.add_parser("report", help="figures and index.html of a campaign")
     report.add_argument("campaign", metavar="CAMPAIGN", help="the campaign's store file")
     report.add_argument("--out", metavar="DIR", help="default: CAMPAIGN's name with -report")
+    report.add_argument("--sweep", metavar="CSV", help="an `lgpc sweep --csv` file to show with the campaign")
 
     status = sub.add_parser("status", help="generations, best laws and runs of a campaign store")
     status.add_argument("campaign", metavar="CAMPAIGN")
@@ -324,7 +325,7 @@ def _report(args: argparse.Namespace, argv: list[str]) -> int:
     except (ImportError, AttributeError) as exc:
         raise LearnerError(f"reports are not available in this installation ({exc})") from None
     out = args.out or str(Path(args.campaign).with_suffix("")) + "-report"
-    written = write_report(args.campaign, out)
+    written = write_report(args.campaign, out, args.sweep) if args.sweep else write_report(args.campaign, out)
     print(f"report: {written if written is not None else out}")
     return 0
 

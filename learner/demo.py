@@ -62,14 +62,16 @@ def run_demo(
         print(f"loop process {loop.process.pid} listening on {loop.endpoint} (simulated DAQ, unpaced)")
         evaluator = None
         try:
-            reference = best_periodic_forcing(timeline, seeds=list(range(sweep_seeds)))
+            path = Path(store) if store is not None else Path(folder) / "demo.sqlite"
+            sweep_csv = path.with_name(path.stem + "-sweep.csv")
+            reference = best_periodic_forcing(timeline, seeds=list(range(sweep_seeds)), csv_path=sweep_csv)
             print(
                 f"J* (best periodic forcing, {sweep_seeds} seeds): {reference.mean_j:.4f} +- "
                 f"{reference.std_j:.4f} at {reference.label}"
             )
             evaluator = LoopEvaluator([loop.endpoint])
-            path = Path(store) if store is not None else Path(folder) / "demo.sqlite"
             campaign_store = CampaignStore(path, durable=True)
+            campaign_store.set_meta("sweep_csv", sweep_csv.name)
             try:
                 with CampaignProgress(config, enabled=None if progress else False) as display:
                     result = Campaign(

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 from learner.evaluators.base import Timeline
 from protocol.law import LawSpec
@@ -35,11 +36,16 @@ def _settings(timeline: Timeline, seeds: Sequence[int]) -> object:
     )
 
 
-def best_periodic_forcing(timeline: Timeline, seeds: Sequence[int], workers: int = 1) -> Reference:
-    """Sweep the paper's periodic cases on ``seeds``; the case of lowest mean J."""
-    from sim_plant.sweep import best_row, paper_cases, run_sweep
+def best_periodic_forcing(
+    timeline: Timeline, seeds: Sequence[int], workers: int = 1, csv_path: str | Path | None = None
+) -> Reference:
+    """Sweep the paper's periodic cases on ``seeds``; the case of lowest mean J (rows to ``csv_path``)."""
+    from sim_plant.sweep import best_row, paper_cases, run_sweep, write_csv
 
-    best = best_row(run_sweep(paper_cases(), _settings(timeline, seeds), workers=workers))  # type: ignore[arg-type]
+    rows = run_sweep(paper_cases(), _settings(timeline, seeds), workers=workers)  # type: ignore[arg-type]
+    if csv_path is not None:
+        write_csv(rows, csv_path)
+    best = best_row(rows)
     return Reference(best.case, best.label(), best.j_mean, best.j_std)
 
 
@@ -107,7 +113,6 @@ def quality_check(
 ) -> QualityReport:
     """Run the preset (no seeding, in-process) per campaign seed; compare its best law with J*."""
     import tempfile
-    from pathlib import Path
 
     import numpy as np
 

@@ -87,7 +87,9 @@ class LoopConfig(BaseModel):
     )
     fault_missed_per_window: int = Field(default=200, ge=0, description="more than this in one window: FAULT")
     fault_invalid_in_row: int = Field(
-        default=3, ge=1, description="this many invalid results in a row: FAULT"
+        default=3,
+        ge=1,
+        description="results in a row with a bad sensor (non-finite, saturated), late samples or DAQ errors",
     )
     fault_daq_errors: int = Field(
         default=10, ge=0, description="more DAQ read errors than this in one job: FAULT"

@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 
 from protocol.constants import GUARD_MIN_TICKS
 from rt_loop import layout as L
-from rt_loop._jit import kernel_jit
+from rt_loop._jit import keep_alive, kernel_jit, kernel_jit_inline
 from rt_loop.features import harmonic_periods, harmonic_table, morlet_kernels
 
 _HARMONIC_TABLE = harmonic_table()
@@ -100,7 +100,7 @@ def lines(state: KernelState) -> list[int]:
     return [int(v) for v in state.i[L.I_LINE : L.I_LINE + L.NL]]
 
 
-@kernel_jit
+@kernel_jit_inline
 def _update_signals(
     sf: NDArray[np.float64], si: NDArray[np.int64], volts: NDArray[np.float64]
 ) -> tuple[float, bool, bool]:
@@ -142,7 +142,7 @@ def _update_signals(
     return cp_sum, nonfinite, saturated
 
 
-@kernel_jit
+@kernel_jit_inline
 def _morlet(law_i: NDArray[np.int32], sf: NDArray[np.float64], si: NDArray[np.int64]) -> None:
     """s_hat(n) = sum_m psi(tau_m) s'(n - 199 + m) for the (sensor, filter) pairs the law reads."""
     n_pairs = law_i[L.L_N_PAIRS]
@@ -160,7 +160,7 @@ def _morlet(law_i: NDArray[np.int32], sf: NDArray[np.float64], si: NDArray[np.in
         sf[L.F_MORLET_OUT + p] = acc
 
 
-@kernel_jit
+@kernel_jit_inline
 def _run_program(
     law_i: NDArray[np.int32], law_f: NDArray[np.float64], sf: NDArray[np.float64], k: int
 ) -> None:
@@ -217,7 +217,7 @@ def _run_program(
         sf[regs + law_i[row + 3]] = result
 
 
-@kernel_jit
+@kernel_jit_inline
 def _drive_lines(
     law_i: NDArray[np.int32],
     sf: NDArray[np.float64],
@@ -281,6 +281,7 @@ def tick(
             si[L.I_NONFINITE] += 1
         if saturated:
             si[L.I_SATURATED] += 1
+    keep_alive(law_i, law_f, sf, si, volts, u_out)
 
 
 @kernel_jit
@@ -297,6 +298,7 @@ def run_block(
     """Run ``tick`` over recorded samples (rows of ``volts_block``) with k = k0, k0 + 1, ..."""
     for n in range(volts_block.shape[0]):
         tick(law_i, law_f, sf, si, volts_block[n], k0 + n, in_window, u_block[n])
+    keep_alive(law_i, law_f, sf, si, volts_block, u_block)
 
 
 def warm_up() -> None:

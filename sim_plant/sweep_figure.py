@@ -27,6 +27,7 @@ def plot_sweep(rows: Sequence[SweepRow], path: str | Path, title: str | None = N
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.colors import Normalize
+    from matplotlib.ticker import NullFormatter
 
     groups: dict[int, list[SweepRow]] = defaultdict(list)
     for row in rows:
@@ -55,6 +56,8 @@ def plot_sweep(rows: Sequence[SweepRow], path: str | Path, title: str | None = N
             st, [1e3 * r.c_mu_mean for r in series], yerr=[1e3 * r.c_mu_std for r in series], **style
         )
     best = best_row(rows)
+    lo = min(r.st_h for r in rows)
+    hi = max(r.st_h for r in rows)
     ring = {
         "marker": "o",
         "markersize": 13,
@@ -77,6 +80,9 @@ def plot_sweep(rows: Sequence[SweepRow], path: str | Path, title: str | None = N
         (ax_c, r"$C_\mu$ ($\times 10^{-3}$)", "(b)"),
     ):
         ax.set_xscale("log")
+        ticks = [t for t in (0.1, 0.2, 0.5, 1, 2, 5, 10, 20) if lo / 1.5 <= t <= hi * 1.5]
+        ax.set_xticks(ticks, [f"{t:g}" for t in ticks])
+        ax.xaxis.set_minor_formatter(NullFormatter())
         ax.set_xlabel(r"$St_H = f H / U_\infty$")
         ax.set_ylabel(label)
         ax.grid(True, which="both", alpha=0.3)

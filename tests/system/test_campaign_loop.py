@@ -135,3 +135,30 @@ def test___loop_that_disappears___is_waited_for_and_its_work_sent_again(tmp_path
             learner.kill()
         if restarted is not None:
             assert restarted.stop() == 0
+
+
+def test___two_loops___share_the_evaluations_and_each_measures_its_baseline(tmp_path: Path) -> None:
+    first = LoopProcess(tmp_path / "loop-a", extra=LOOP_OPTIONS)
+    second = LoopProcess(tmp_path / "loop-b", extra=[*LOOP_OPTIONS, "--seed", "5"])
+    try:
+        config = write_config(tmp_path, window_s=1.0, rest_s=0.2, generations=2)
+        store = tmp_path / "c.sqlite"
+        done = subprocess.run(learn(config, store, first.endpoint, second.endpoint), capture_output=True,
+                              timeout=600)
+        assert done.returncode == 0, done.stderr.decode()[-3000:]
+        rows = check_complete(store, 2)
+        sources = {source for kind, _, source, *_ in rows if kind == "law"}
+        assert sources == {first.endpoint, second.endpoint}
+        campaign = CampaignStore(store, create=False)
+        companions = campaign.query(
+            "SELECT c.source FROM companion_results c JOIN evaluations e ON e.idx = c.eval_idx"
+            " WHERE e.kind = 'baseline'"
+        )
+        baselines = campaign.query("SELECT source FROM evaluations WHERE kind = 'baseline'")
+        campaign.close()
+        assert len(companions) == len(baselines) >= 2
+        assert {row[0] for row in companions} == {second.endpoint}
+        assert {row[0] for row in baselines} == {first.endpoint}
+    finally:
+        assert first.stop() == 0
+        assert second.stop() == 0

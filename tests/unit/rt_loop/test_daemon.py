@@ -279,7 +279,7 @@ def test___saturated_sensor___invalidates_and_repeated_invalid_results_fault(tmp
     assert daemon.state is not LoopState.FAULT
     evaluate(daemon, ALWAYS_ON, eval_id="e2")
     daemon.run(max_ticks=10)
-    assert daemon.state.value == "FAULT" and "invalid results in a row" in (daemon.fault_reason or "")
+    assert daemon.state.value == "FAULT" and "in a row with bad sensor" in (daemon.fault_reason or "")
 
 
 def test___missed_deadlines___invalidate_and_past_the_limit_fault(tmp_path: Path) -> None:
@@ -395,3 +395,26 @@ def test___bad_bytes___get_an_error_reply_and_the_loop_goes_on(tmp_path: Path) -
 def test___volts_helper___inverts_the_calibration() -> None:
     scale, bias = RIG.cp_calibration(137.8)
     assert scale[0] * volts_for(-0.2) + bias[0] == pytest.approx(-0.2)
+
+
+def test___systemd_notifications___ready_watchdog_while_healthy_stopping(tmp_path: Path) -> None:
+    sent: list[str] = []
+    daq = RecordingDaq()
+    daemon = LoopDaemon(loop_config(tmp_path), RIG, daq, serve=False, notify=sent.append, watchdog_s=0.02)
+    daq.state_of = lambda: daemon.state.value
+    daemon.start()
+    assert sent == ["READY=1"]
+    daemon.run(max_ticks=300)
+    assert "WATCHDOG=1" in sent
+    daq.write_fails = lambda n: True
+    daemon.run(max_ticks=5)
+    assert daemon.state is LoopState.FAULT
+    sent.clear()
+    import time
+
+    deadline = time.monotonic() + 0.2
+    while time.monotonic() < deadline:
+        daemon.run(max_ticks=100)
+    assert "WATCHDOG=1" not in sent
+    daemon.shutdown()
+    assert sent[-1] == "STOPPING=1"

@@ -11,6 +11,7 @@ from numpy.typing import NDArray
 
 from hw_drivers.sim_daq import SimulatedDaq
 from protocol.law import LawSpec
+from protocol.rig import RigConfig
 from rt_loop.states import LoopState
 from tests.unit.rt_loop.daemon_fakes import RIG, evaluate, hello_and_baseline, make_daemon
 
@@ -114,3 +115,56 @@ def test___fused_tick___gives_the_same_results_as_three_calls(tmp_path: Path, la
             )
         )
     assert outcomes[0] == outcomes[1]
+
+
+def _rig_with(**fields: object) -> RigConfig:
+    return RigConfig.model_validate({**RIG.model_dump(), **fields})
+
+
+def test___rest___ends_once_the_reservoir_pressure_recovers(tmp_path: Path) -> None:
+    rig = _rig_with(
+        auxiliary=[
+            {
+                "name": "p0",
+                "physical_channel": "Dev1/ai20",
+                "role": "reservoir_pressure",
+                "gain_per_v": 1.0,
+                "unit": "bar",
+            }
+        ]
+    )
+    outcomes = {}
+    for threshold in (3.9, 99.0):
+        daq = SimulatedDaq(rig, seed=2)
+        daemon = make_daemon(
+            tmp_path / str(threshold),
+            daq,
+            rig=rig,
+            rest_s=3.0,
+            rest_p0_recovered=threshold,
+            window_s=0.3,
+            min_baseline_window_s=0.3,
+        )
+        hello_and_baseline(daemon, window_s=0.3)
+        evaluate(
+            daemon,
+            LawSpec(instructions=[(2, 2, 0, 1)], constants=[0.5], inputs=["h1"]),
+            eval_id="drain",
+            record_trace=True,
+        )
+        drained = evaluate(daemon, LawSpec(instructions=[(0, 0, 0, 1)], inputs=["h7"]), eval_id="next")
+        outcomes[threshold] = drained.result.rest_s
+    assert 0.01 < outcomes[3.9] < 1.5
+    assert outcomes[99.0] == pytest.approx(3.0, abs=0.01)
+
+
+def test___pitot_q___calibrates_each_evaluation(tmp_path: Path) -> None:
+    rig = _rig_with(
+        q={"kind": "pitot", "q_pa": None, "pitot": {"physical_channel": "Dev1/ai16", "gain_pa_per_v": 50.0}}
+    )
+    daq = SimulatedDaq(rig, seed=4, q_pa=120.0)
+    daemon = make_daemon(tmp_path, daq, rig=rig, rest_s=0.5)
+    base = hello_and_baseline(daemon)
+    result = evaluate(daemon, LawSpec(instructions=[(0, 0, 0, 1)], inputs=["h7"])).result
+    assert result.q_pa == pytest.approx(120.0, rel=1e-6)
+    assert base.result.mean_cp == pytest.approx(-0.2, abs=0.1)

@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
-from rt_loop.__main__ import EXIT_CONFIG, EXIT_OK, main
+from hw_drivers.base import DaqNotFoundError
+from protocol.rig import RigConfig
+from rt_loop.__main__ import EXIT_CONFIG, EXIT_DAQ, EXIT_OK, main
 
 
 def test___print_config___merges_flags_and_sets(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -73,3 +77,40 @@ def test___unknown_command___is_an_argparse_error() -> None:
     with pytest.raises(SystemExit) as exit_info:
         main(["launch"])
     assert exit_info.value.code == 2
+
+
+def test___nidaqmx_without_the_driver___exits_3_and_suggests_sim(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    pytest.importorskip("nidaqmx")
+    from hw_drivers import nidaqmx_daq
+
+    try:
+        nidaqmx_daq.drive_valves_off(RigConfig.model_validate({}))
+    except DaqNotFoundError:
+        pass
+    else:
+        pytest.skip("an NI-DAQmx driver is installed here; this test needs a machine without one")
+    assert main(["valves-off", "--daq", "nidaqmx"]) == EXIT_DAQ
+    assert "--daq sim" in capsys.readouterr().err
+    loop = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "rt_loop",
+            "loop",
+            "--daq",
+            "nidaqmx",
+            "--no-realtime",
+            "--spool-dir",
+            str(tmp_path),
+            "--endpoint",
+            "tcp://127.0.0.1:*",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert loop.returncode == EXIT_DAQ
+    assert "--daq sim" in loop.stderr

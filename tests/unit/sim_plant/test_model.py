@@ -184,3 +184,30 @@ def test___jitted_driver___nrt_allocations_do_not_grow_with_steps() -> None:
     assert len(rows) == 2
     for few, many in rows:
         assert few == many, rows
+
+
+ASM_SCRIPT = textwrap.dedent(
+    """
+    import re
+    import numpy as np
+    from sim_plant.plant import Plant
+    from sim_plant.model import plant_step
+
+    Plant(seed=0).step(1)
+    asm = next(iter(plant_step.inspect_asm().values()))
+    core = [b for b in re.split(r"\\n\\t\\.globl\\t", asm) if b.startswith("_ZN9sim_plant5model10plant_step")]
+    print(len(core), sum(b.count("NRT_incref") + b.count("NRT_decref") for b in core))
+    """
+)
+
+
+def test___plant_step___keeps_no_reference_counting_per_call(tmp_path: Path) -> None:
+    """keep_alive lets numba prune every incref/decref of the 9 array arguments (~55 ns a step)."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path), "PYTHONPATH": str(ROOT)}
+    done = subprocess.run(
+        [sys.executable, "-c", ASM_SCRIPT], env=env, cwd=ROOT, capture_output=True, text=True, timeout=240
+    )
+    assert done.returncode == 0, done.stderr
+    n_functions, n_refcount_sites = map(int, done.stdout.split())
+    assert n_functions == 1
+    assert n_refcount_sites == 0
