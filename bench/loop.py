@@ -173,6 +173,7 @@ def loop(seconds: float, cpu: int | None, workdir: Path) -> None:
     _figure("handle_message_p99_us", status.handle_p99_us_by_type.get("evaluate", 0.0))
     _figure("handle_evaluate_count", status.handle_count_by_type.get("evaluate", 0))
     for kind, value in sorted(status.handle_p99_us_by_type.items()):
+        _figure(f"handle_{kind}_p50_us", status.handle_p50_us_by_type[kind])
         _figure(f"handle_{kind}_p99_us", value)
     _figure("handle_any_max_us", status.handle_max_us)
     _figure("messages_handled", status.messages_handled)

@@ -21,7 +21,6 @@ from learner.breeding import Ranked, breed
 from learner.config import CampaignConfig
 from learner.errors import ConfigError, EvaluatorError, ReplayDivergenceError, StoreError
 from learner.evaluators.base import BaselineRef, Evaluator, Timeline
-from learner.laws import effective_law
 from learner.ledger import Ledger, Outcome, Request
 from learner.lgp import LawShape, campaign_constants, random_law
 from learner.preeval import (
@@ -226,17 +225,17 @@ class Campaign:
             (random_law(self.rng, self.shape), "random", (), None)
             for _ in range(population_size - len(seeds))
         ]
-        self._measure_baseline(generation=0)
         generation = 1
         stop: StopDecision | None = None
         try:
+            self._measure_baseline(generation=0)
             while True:
                 started = time.perf_counter()
                 waited = self.ledger.stats.wait_s
                 replayed = self.ledger.stats.replayed
-                individuals = self._start_generation(generation, offspring)
                 if generation > 1 and self.config.timeline.baseline_every_generation:
                     self._measure_baseline(generation)
+                individuals = self._start_generation(generation, offspring)
                 self.store.set_generation_baseline(generation, self._baseline_idx or 0)
                 ranking, standings = self._evaluate_generation(generation, individuals)
                 n_evaluations = self.ledger.next_index
@@ -431,7 +430,7 @@ class Campaign:
             if ind.law_hash not in laws:
                 laws[ind.law_hash] = LawRow(
                     ind.law_hash,
-                    effective_law(ind.law).model_dump_json(),
+                    ind.law.effective().model_dump_json(),
                     ind.compiled.n_effective,
                     list(ind.compiled.inputs_read),
                     ind.harmonic_only,
@@ -466,7 +465,7 @@ class Campaign:
             purpose,
             generation,
             self.timeline,
-            law=effective_law(ind.law),
+            law=ind.law.effective(),
             law_hash=ind.law_hash,
             merge_key=ind.merge_key,
             baseline=self._baseline,

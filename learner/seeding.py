@@ -15,7 +15,6 @@ import numpy as np
 
 from learner.config import CampaignConfig
 from learner.errors import ConfigError, StoreError
-from learner.laws import effective_law
 from learner.lgp import LawShape, fit_to_shape, law_from_expression, literals_in_expression
 from learner.periodic import periodic_grid
 from protocol.inputs import parse_input
@@ -121,7 +120,7 @@ def adapt_law(law: LawSpec, shape: LawShape) -> LawSpec:
     """
     if law.n_outputs == 4 and shape.n_outputs == 1:
         raise ValueError("a 4-output law cannot seed a single-output campaign")
-    effective = effective_law(law)
+    effective = law.effective()
     read = effective.registers_read()
     target_inputs = [parse_input(name).name for name in shape.inputs]
     mapping: dict[int, int] = {}
@@ -176,7 +175,7 @@ def _constants_used(law: LawSpec) -> list[float]:
     """Constants the effective program reads (the literals a seeded law brings)."""
     first = law.first_constant_register
     used: list[float] = []
-    for row in effective_law(law).instructions:
+    for row in law.effective().instructions:
         for register in row[:2]:
             if register >= first and law.constants[register - first] not in used:
                 used.append(law.constants[register - first])

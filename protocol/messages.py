@@ -271,6 +271,7 @@ class Status(_Message):
     messages_handled: int = 0
     handle_p99_us: float = 0.0
     handle_max_us: float = 0.0
+    handle_p50_us_by_type: dict[str, float] = Field(default_factory=dict)
     handle_p99_us_by_type: dict[str, float] = Field(default_factory=dict)
     handle_count_by_type: dict[str, int] = Field(default_factory=dict)
     dropped_sends: int = 0

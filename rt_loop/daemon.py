@@ -9,6 +9,7 @@ Nothing here logs, validates or allocates between a deadline and its write.
 
 from __future__ import annotations
 
+import select
 import signal
 import time
 from collections import deque
@@ -191,14 +192,16 @@ class LoopDaemon(RequestHandlers):
         self.daq.start()
         self.daq.write(self.u)
         self.daq.safe_state()
+        rt_wanted = self.config.realtime and self.clock != "unpaced"
+        cpu = self.config.cpu if self.config.cpu is not None else default_cpu()
         if self.serve:
             self.server = LoopServer(
                 self.config.endpoint,
                 max_message_bytes=self.config.max_message_bytes,
                 curve_secret_key_file=self.config.curve_secret_key_file,
+                io_thread_priority=max(1, self.config.rt_priority - 10) if rt_wanted else None,
+                io_thread_cpu=cpu if rt_wanted else None,
             )
-        rt_wanted = self.config.realtime and self.clock != "unpaced"
-        cpu = self.config.cpu if self.config.cpu is not None else default_cpu()
         self.realtime = apply_realtime(
             enabled=rt_wanted,
             priority=self.config.rt_priority,
@@ -316,7 +319,9 @@ class LoopDaemon(RequestHandlers):
             self.k = k
             if software:
                 deadline = self.t0_ns + k * period
-                wake = wait_until(deadline, margin)
+                wake = (
+                    wait_until(deadline, margin) if server is None else self._sleep_serving(deadline, server)
+                )
             elif not hardware:
                 if (
                     server is not None
@@ -401,6 +406,34 @@ class LoopDaemon(RequestHandlers):
                     self._next_housekeeping = self.ticks_run + _HOUSEKEEPING_TICKS
                 else:
                     self._next_housekeeping = self.ticks_run + 1
+
+    def _sleep_serving(self, deadline_ns: int, server: LoopServer) -> int:
+        """Sleep-then-spin to the deadline, handling messages that arrive while there is time for them.
+
+        The sleep is a select() on the socket's descriptor, so a request is handled within tens of
+        microseconds instead of at the end of the next tick; only with ``handle_slack_us`` plus the
+        sleep margin left before the deadline.
+        """
+        pc = time.perf_counter_ns
+        margin = self.margin_ns
+        budget = self.handle_slack_ns + margin
+        fd = [server.fd]
+        while True:
+            now = pc()
+            remaining = deadline_ns - now - margin
+            if remaining <= 0:
+                break
+            if server.readable():
+                if deadline_ns - now > budget:
+                    self._service_one(server)
+                    continue
+                time.sleep(remaining * 1e-9)
+                break
+            select.select(fd, (), (), remaining * 1e-9)
+        now = pc()
+        while now < deadline_ns:
+            now = pc()
+        return now
 
     def _p0_recovered(self) -> bool:
         """True once the reservoir-pressure auxiliary reads at least ``rest_p0_recovered``."""

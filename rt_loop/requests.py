@@ -367,6 +367,7 @@ class RequestHandlers:
             messages_handled=self.handle_ns.count,
             handle_p99_us=self.handle_ns.quantile_us(0.99),
             handle_max_us=self.handle_ns.max_us,
+            handle_p50_us_by_type={k: h.quantile_us(0.5) for k, h in self.handle_ns_by_type.items()},
             handle_p99_us_by_type={k: h.quantile_us(0.99) for k, h in self.handle_ns_by_type.items()},
             handle_count_by_type={k: h.count for k, h in self.handle_ns_by_type.items()},
             dropped_sends=self.server.dropped_sends if self.server is not None else 0,

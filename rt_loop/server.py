@@ -8,6 +8,7 @@ renews it, and it lapses after ``lease_timeout_s`` of silence.
 
 from __future__ import annotations
 
+import os
 import secrets
 import time
 from dataclasses import dataclass
@@ -42,8 +43,17 @@ class LoopServer:
         *,
         max_message_bytes: int,
         curve_secret_key_file: Path | None = None,
+        io_thread_priority: int | None = None,
+        io_thread_cpu: int | None = None,
     ) -> None:
         self.context = zmq.Context()
+        if io_thread_priority is not None:
+            # ZeroMQ's I/O thread moves every byte: under SCHED_FIFO (below the loop's priority) it is not
+            # queued behind ordinary processes; options must be set before the first socket starts it
+            self.context.set(zmq.THREAD_SCHED_POLICY, os.SCHED_FIFO)
+            self.context.set(zmq.THREAD_PRIORITY, io_thread_priority)
+        if io_thread_cpu is not None:
+            self.context.set(zmq.THREAD_AFFINITY_CPU_ADD, io_thread_cpu)
         self.socket = self.context.socket(zmq.ROUTER)
         self.socket.setsockopt(zmq.LINGER, 0)
         self.socket.setsockopt(zmq.ROUTER_MANDATORY, 1)
@@ -63,6 +73,8 @@ class LoopServer:
             self.socket.curve_server = True
         self.socket.bind(endpoint)
         self.endpoint: str = self.socket.getsockopt_string(zmq.LAST_ENDPOINT)
+        self.fd: int = int(self.socket.getsockopt(zmq.FD))
+        """ZeroMQ's edge-triggered notification descriptor: select() on it, then check ``readable()``."""
         self.lease: Lease | None = None
         self.dropped_sends = 0
         self.received = 0
