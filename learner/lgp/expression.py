@@ -70,6 +70,9 @@ def simplified_expression(
         if sizes[root] <= simplify_max_nodes:
             expr = sp.simplify(expr, ratio=1.0)
         expr = _round_numbers(expr, digits)
+        if expr.has(sp.AccumBounds, sp.zoo, sp.nan, sp.oo):
+            # sympy evaluated a non-finite case (e.g. sin(log10(0))): show the program as it runs.
+            return _render(dag, law, number, "0", sympy_max_nodes)
         outputs.append(f"H({printer.doprint(expr)})")
     return _join_outputs(outputs, [])
 

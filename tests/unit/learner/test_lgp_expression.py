@@ -71,7 +71,7 @@ def test___constants___repr_exact_and_negative_without_parentheses() -> None:
 def test___nan_cases___kept_exact_erased_only_in_display() -> None:
     law = harmonic_law([(0, 0, SUB, 1), (1, 1, DIV, 9)], [])  # (h1 - h1)/(h1 - h1)
     assert exact_expression(law) == "H((h1 - h1)/(h1 - h1))"
-    assert simplified_expression(law) == "H(nan)"
+    assert simplified_expression(law) == "H((h1 - h1)/(h1 - h1))"  # sympy's nan: show what runs
     law = harmonic_law([(0, 0, DIV, 9)], [])
     assert simplified_expression(law) == "H(1)"
 
@@ -129,3 +129,13 @@ def test___rendering___does_not_depend_on_dead_code_or_shape_helpers() -> None:
     shape = LawShape(inputs=tuple(HARMONICS), constants=(0.622,))
     law = shape.law([(4, 7, DIV, 9), (9, 9, SIN, 3), (9, 9, SUB, 9)])
     assert exact_expression(law) == exact_expression(law.effective()) == "H(h5/h8 - h5/h8)"
+
+
+def test___non_finite_constant_subexpression___shown_as_the_program_runs_not_accumbounds() -> None:
+    from learner.lgp import simplified_expression
+    from protocol.law import LawSpec
+
+    law = LawSpec(instructions=[(1, 1, 7, 1), (1, 1, 4, 1)], inputs=["h1"])  # sin(log10(0))
+    text = simplified_expression(law)
+    assert "AccumBounds" not in text
+    assert text == "H(sin(log10(0)))"
