@@ -19,6 +19,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
@@ -30,7 +31,7 @@ from protocol.messages import Evaluate
 from rt_loop.client import LoopClient
 from rt_loop.compile import compile_law
 from rt_loop.realtime import apply_realtime, default_cpu, drop_realtime
-from rt_loop.timing import run_floor
+from rt_loop.timing import run_floor, wait_until
 
 PERIOD_NS = 500_000
 MARGIN_NS = 100_000
@@ -56,6 +57,7 @@ def floor(seconds: float, cpu: int | None) -> None:
     try:
         stats = run_floor(seconds, PERIOD_NS, MARGIN_NS)
         handling_in_process()
+        tick_path()
     finally:
         drop_realtime(report)
         os.sched_setaffinity(0, set(range(os.cpu_count() or 1)))
@@ -67,6 +69,37 @@ def floor(seconds: float, cpu: int | None) -> None:
     _figure("floor_lateness_p999_us", lateness.quantile_us(0.999))
     _figure("floor_lateness_max_us", lateness.max_us)
     _figure("floor_missed_per_1e6_ticks", stats.missed * 1e6 / max(stats.ticks, 1))
+
+
+def tick_path(ticks: int = 20_000) -> None:
+    """The fused tick (plant step + kernel + latch) alone: back to back, then paced by the clock."""
+    from hw_drivers.sim_daq import SimulatedDaq
+    from protocol.rig import RigConfig
+    from rt_loop import kernel
+    from rt_loop.fused import fused_arguments, sim_tick, warm_up_fused
+
+    volts = np.zeros(16)
+    daq = SimulatedDaq(RigConfig.model_validate({}), seed=1)
+    daq.start()
+    arguments = fused_arguments(daq, volts)
+    assert arguments is not None
+    warm_up_fused(arguments)
+    law = compile_law(law_a())
+    state = kernel.new_state()
+    u = np.zeros(4, dtype=np.uint8)
+    tick: Any = sim_tick
+    for paced in (False, True):
+        times = np.empty(ticks)
+        t0 = time.perf_counter_ns() + PERIOD_NS
+        for k in range(ticks):
+            if paced:
+                wait_until(t0 + k * PERIOD_NS, MARGIN_NS)
+            start = time.perf_counter_ns()
+            tick(*arguments, law.law_i, law.law_f, state.f, state.i, k, True, u)
+            times[k] = (time.perf_counter_ns() - start) / 1000
+        name = "paced" if paced else "back_to_back"
+        _figure(f"fused_tick_{name}_p50_us", float(np.percentile(times[100:], 50)))
+        _figure(f"fused_tick_{name}_p99_us", float(np.percentile(times[100:], 99)))
 
 
 def handling_in_process(repeats: int = 2000) -> None:

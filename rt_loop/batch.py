@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from protocol.law import LawSpec
 from protocol.results import EvaluationResult, TimingStats
 from protocol.version import SOFTWARE_VERSION
-from rt_loop._jit import kernel_jit
+from rt_loop._jit import kernel_jit, kernel_jit_inline
 from rt_loop.compile import OFF_LAW, CompiledLaw, compile_law
 from rt_loop.kernel import WindowStats, new_state, tick, window_stats
 from sim_plant import keep_alive
@@ -106,6 +106,26 @@ class BatchEvaluation:
     trace: BatchTrace | None = None
 
 
+@kernel_jit_inline
+def _record(
+    row: int,
+    y: NDArray[np.float64],
+    u_out: NDArray[np.uint8],
+    diag: NDArray[np.float64],
+    cp_trace: NDArray[np.float64],
+    line_trace: NDArray[np.uint8],
+    diag_trace: NDArray[np.float64],
+) -> None:
+    """Copy one sample into the trace arrays if ``row`` falls inside them."""
+    if 0 <= row < cp_trace.shape[0]:
+        for i in range(16):
+            cp_trace[row, i] = y[i]
+        for e in range(4):
+            line_trace[row, e] = u_out[e]
+        for j in range(PL.N_DIAG):
+            diag_trace[row, j] = diag[j]
+
+
 @kernel_jit
 def _evaluate(
     pf: NDArray[np.float64],
@@ -127,9 +147,12 @@ def _evaluate(
     cp_trace: NDArray[np.float64],
     line_trace: NDArray[np.uint8],
     diag_trace: NDArray[np.float64],
+    trace_first: int,
 ) -> None:
-    """Rest -> law (settle, window) -> stop, plant step then kernel tick per sample."""
-    record = cp_trace.shape[0] > 0
+    """Rest -> law (settle, window) -> stop, plant step then kernel tick per sample.
+
+    Sample n is recorded at row n - trace_first of the trace arrays when that row exists.
+    """
     latch = np.zeros(4, dtype=np.uint8)
     u_out = np.zeros(4, dtype=np.uint8)
     y = np.zeros(16, dtype=np.float64)
@@ -140,13 +163,7 @@ def _evaluate(
         tick(off_i, off_f, kf, ki, y, k, False, u_out)
         for e in range(4):
             latch[e] = u_out[e]
-        if record:
-            for i in range(16):
-                cp_trace[n, i] = y[i]
-            for e in range(4):
-                line_trace[n, e] = u_out[e]
-            for j in range(PL.N_DIAG):
-                diag_trace[n, j] = diag[j]
+        _record(n - trace_first, y, u_out, diag, cp_trace, line_trace, diag_trace)
         n += 1
     for k in range(n_settle + n_window):
         plant_step(pf, shapes, table, xf, xi, rng, latch, y, diag)
@@ -158,13 +175,7 @@ def _evaluate(
             bacc[B_SUM_M] += diag[PL.D_M]
             bacc[B_SUM_V3] += diag[PL.D_V3]
             bacc[B_SUM_P0] += diag[PL.D_P0]
-        if record:
-            for i in range(16):
-                cp_trace[n, i] = y[i]
-            for e in range(4):
-                line_trace[n, e] = u_out[e]
-            for j in range(PL.N_DIAG):
-                diag_trace[n, j] = diag[j]
+        _record(n - trace_first, y, u_out, diag, cp_trace, line_trace, diag_trace)
         n += 1
     k = n_settle + n_window
     stops = 0
@@ -175,13 +186,7 @@ def _evaluate(
         tick(off_i, off_f, kf, ki, y, k, False, u_out)
         for e in range(4):
             latch[e] = u_out[e]
-        if record and n < cp_trace.shape[0]:
-            for i in range(16):
-                cp_trace[n, i] = y[i]
-            for e in range(4):
-                line_trace[n, e] = u_out[e]
-            for j in range(PL.N_DIAG):
-                diag_trace[n, j] = diag[j]
+        _record(n - trace_first, y, u_out, diag, cp_trace, line_trace, diag_trace)
         n += 1
         k += 1
         stops += 1
@@ -224,6 +229,7 @@ def _run(
     window_s: float,
     config: PlantConfig,
     record_trace: bool,
+    trace_window_samples: int | None = None,
 ) -> tuple[NDArray[np.float64], WindowStats, BatchTrace | None, int, int, float]:
     n_rest = _samples(rest_s, config, "rest_s")
     n_settle = _samples(settle_s, config, "settle_s")
@@ -234,6 +240,14 @@ def _run(
     state = new_state()
     bacc = np.zeros(N_BACC, dtype=np.float64)
     n_total = n_rest + n_settle + n_window + MAX_STOP_TICKS if record_trace else 0
+    trace_first = 0
+    partial = record_trace and trace_window_samples is not None
+    if partial:
+        assert trace_window_samples is not None
+        if trace_window_samples <= 0:
+            raise ValueError(f"trace_window_samples = {trace_window_samples}; give a positive number")
+        trace_first = n_rest + n_settle
+        n_total = min(trace_window_samples, n_window)
     cp_trace = np.zeros((n_total, N_TAPS), dtype=np.float64)
     line_trace = np.zeros((n_total, N_EDGES), dtype=np.uint8)
     diag_trace = np.zeros((n_total, PL.N_DIAG), dtype=np.float64)
@@ -258,10 +272,15 @@ def _run(
         cp_trace,
         line_trace,
         diag_trace,
+        trace_first,
     )
     wall_s = time.perf_counter() - started
     trace = None
-    if record_trace:
+    if partial:
+        trace = BatchTrace(
+            cp=cp_trace, lines=line_trace, diag=diag_trace, law_start=0, window_start=0, window_end=n_total
+        )
+    elif record_trace:
         used = n_rest + n_settle + n_window + int(bacc[B_STOP_TICKS])
         trace = BatchTrace(
             cp=cp_trace[:used],
@@ -286,10 +305,11 @@ def _result(
     baseline_mean_cp: float | None,
     baseline_id: str | None,
     q_pa: float,
+    trace_window_samples: int | None = None,
 ) -> BatchEvaluation:
     started_utc = datetime.now(UTC)
     bacc, stats, trace, first_window_sample, n_window, wall_s = _run(
-        law, seed, rest_s, settle_s, window_s, config, record_trace
+        law, seed, rest_s, settle_s, window_s, config, record_trace, trace_window_samples
     )
     ticks = stats.window_ticks
     mean_cp = stats.mean_cp
@@ -345,11 +365,14 @@ def evaluate_law(
     record_trace: bool = False,
     baseline_id: str | None = None,
     q_pa: float = DEFAULT_Q_PA,
+    trace_window_samples: int | None = None,
 ) -> BatchEvaluation:
     """One unpaced evaluation of a law on a fresh plant seeded with ``seed``.
 
     J = window mean Cp / ``baseline_mean_cp`` (None leaves J unset). A 4-output law runs
     the plant in multiple-input mode, a 1-output law in the single-input fast path.
+    With ``trace_window_samples`` the trace holds only the first that many window samples
+    (cheaper than the whole timeline when only a short trace is kept).
     """
     law = spec if isinstance(spec, CompiledLaw) else compile_law(spec)
     t = timeline if timeline is not None else Timeline()
@@ -368,6 +391,7 @@ def evaluate_law(
         baseline_mean_cp,
         baseline_id,
         q_pa,
+        trace_window_samples,
     )
 
 
@@ -377,6 +401,7 @@ def measure_baseline(
     plant_config: PlantConfig | None = None,
     record_trace: bool = False,
     q_pa: float = DEFAULT_Q_PA,
+    trace_window_samples: int | None = None,
 ) -> BatchEvaluation:
     """The unforced reference: the same timeline with valves OFF, window ``baseline_window_s``."""
     t = timeline if timeline is not None else Timeline()
@@ -393,6 +418,7 @@ def measure_baseline(
         None,
         None,
         q_pa,
+        trace_window_samples,
     )
 
 

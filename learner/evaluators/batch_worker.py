@@ -31,8 +31,11 @@ def run_task(task: EvaluationTask) -> Completed:
 
     config = _plant_config(_overrides_key(task.plant_overrides))
     record = task.short_trace_samples > 0 or task.full_trace
+    partial = None if task.full_trace or not record else task.short_trace_samples
     if task.kind == "baseline":
-        evaluation = batch.measure_baseline(task.seed, task.timeline, config, record_trace=record)
+        evaluation = batch.measure_baseline(
+            task.seed, task.timeline, config, record_trace=record, trace_window_samples=partial
+        )
     else:
         assert task.law is not None
         baseline = task.baseline
@@ -44,6 +47,7 @@ def run_task(task: EvaluationTask) -> Completed:
             plant_config=config,
             record_trace=record,
             baseline_id=None if baseline is None else baseline.baseline_id,
+            trace_window_samples=partial,
         )
     short: TraceBlob | None = None
     full: TraceBlob | None = None

@@ -153,7 +153,7 @@ NRT_SCRIPT = textwrap.dedent(
         acc = np.zeros(4)
         before = rtsys.get_allocation_stats()
         _evaluate(a.pf, a.shapes, a.table, a.xf, a.xi, a.rng, law.law_i, law.law_f, OFF_LAW.law_i,
-                  OFF_LAW.law_f, s.f, s.i, n, n, n, acc, *empty)
+                  OFF_LAW.law_f, s.f, s.i, n, n, n, acc, *empty, 0)
         after = rtsys.get_allocation_stats()
         return after.alloc - before.alloc
 
@@ -171,3 +171,18 @@ def test___fused_loop___allocations_do_not_grow_with_samples() -> None:
     assert done.returncode == 0, done.stderr
     few, many = map(int, done.stdout.split())
     assert few == many
+
+
+def test___partial_trace___is_the_start_of_the_window_of_the_full_trace() -> None:
+    timeline = Timeline(rest_s=0.05, settle_s=0.05, window_s=0.2)
+    law = LawSpec(instructions=[(6, 6, OPCODE["+"], 9)], inputs=[f"h{j}" for j in range(1, 10)])
+    full = evaluate_law(law, 4, timeline, baseline_mean_cp=-0.2, record_trace=True)
+    part = evaluate_law(law, 4, timeline, baseline_mean_cp=-0.2, record_trace=True, trace_window_samples=150)
+    assert full.trace is not None and part.trace is not None
+    start = full.trace.window_start
+    np.testing.assert_array_equal(part.trace.cp, full.trace.cp[start : start + 150])
+    np.testing.assert_array_equal(part.trace.lines, full.trace.lines[start : start + 150])
+    assert (part.trace.window_start, part.trace.window_end) == (0, 150)
+    assert part.result.j == full.result.j
+    with pytest.raises(ValueError, match="trace_window_samples = 0"):
+        evaluate_law(law, 4, timeline, record_trace=True, trace_window_samples=0)
