@@ -94,9 +94,11 @@ def test___campaign_through_a_loop_process___records_its_results(tmp_path: Path)
 def test___learner_killed_and_restarted___claims_what_the_loop_kept(tmp_path: Path) -> None:
     loop = LoopProcess(tmp_path / "loop", extra=LOOP_OPTIONS)
     try:
+        # Kill points well below the campaign's total (which varies with the loop's noise:
+        # a first generation alone has a baseline and 16 laws before its re-evaluations).
         config = write_config(tmp_path, window_s=1.0, rest_s=0.2, generations=3)
         store = tmp_path / "c.sqlite"
-        for at_least in (3, 25):
+        for at_least in (3, 12):
             process = subprocess.Popen(
                 learn(config, store, loop.endpoint), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
             )
