@@ -255,6 +255,28 @@ def _drive_lines(
             si[L.I_ON_TICKS + e] += line
 
 
+@kernel_jit_inline
+def _accumulate(
+    sf: NDArray[np.float64],
+    si: NDArray[np.int64],
+    cp_sum: float,
+    nonfinite: bool,
+    saturated: bool,
+    in_window: bool,
+) -> None:
+    """Count the tick and, in the window, add its Cp and sensor flags to the J statistics."""
+    si[L.I_TICKS] += 1
+    if in_window:
+        si[L.I_WINDOW_TICKS] += 1
+        sf[L.F_ACC_MEAN] += cp_sum / _NS
+        for c in range(_NS):
+            sf[L.F_ACC_TAP + c] += sf[L.F_CP + c]
+        if nonfinite:
+            si[L.I_NONFINITE] += 1
+        if saturated:
+            si[L.I_SATURATED] += 1
+
+
 @kernel_jit
 def tick(
     law_i: NDArray[np.int32],
@@ -271,16 +293,7 @@ def tick(
     _morlet(law_i, sf, si)
     _run_program(law_i, law_f, sf, k)
     _drive_lines(law_i, sf, si, in_window, u_out)
-    si[L.I_TICKS] += 1
-    if in_window:
-        si[L.I_WINDOW_TICKS] += 1
-        sf[L.F_ACC_MEAN] += cp_sum / _NS
-        for c in range(_NS):
-            sf[L.F_ACC_TAP + c] += sf[L.F_CP + c]
-        if nonfinite:
-            si[L.I_NONFINITE] += 1
-        if saturated:
-            si[L.I_SATURATED] += 1
+    _accumulate(sf, si, cp_sum, nonfinite, saturated, in_window)
     keep_alive(law_i, law_f, sf, si, volts, u_out)
 
 

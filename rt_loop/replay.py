@@ -2,8 +2,7 @@
 
 The sequence's row ``k mod N`` becomes the four outputs of a 4-output law with no
 instructions, so the NaN hold, the 1 ms guard, the signals and the window accumulators
-are the kernel's own (``_update_signals``, ``_drive_lines``); only the accumulation
-lines of ``kernel.tick`` are repeated here.
+are the kernel's own (``_update_signals``, ``_drive_lines``, ``_accumulate``).
 """
 
 from __future__ import annotations
@@ -15,7 +14,7 @@ from protocol.law import LawSpec
 from rt_loop import layout as L
 from rt_loop._jit import kernel_jit
 from rt_loop.compile import CompiledLaw, compile_law
-from rt_loop.kernel import _drive_lines, _update_signals
+from rt_loop.kernel import _accumulate, _drive_lines, _update_signals
 
 _NS = L.NS
 _NL = L.NL
@@ -42,16 +41,7 @@ def replay_tick(
     for e in range(_NL):
         sf[first_output + e] = float(commands[row, e])
     _drive_lines(law_i, sf, si, in_window, u_out)
-    si[L.I_TICKS] += 1
-    if in_window:
-        si[L.I_WINDOW_TICKS] += 1
-        sf[L.F_ACC_MEAN] += cp_sum / _NS
-        for c in range(_NS):
-            sf[L.F_ACC_TAP + c] += sf[L.F_CP + c]
-        if nonfinite:
-            si[L.I_NONFINITE] += 1
-        if saturated:
-            si[L.I_SATURATED] += 1
+    _accumulate(sf, si, cp_sum, nonfinite, saturated, in_window)
 
 
 def commands_from_bytes(data: bytes) -> NDArray[np.uint8]:
