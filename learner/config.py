@@ -16,8 +16,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from learner.errors import ConfigError
-from protocol.inputs import parse_input
-from protocol.law import OPERATOR_NAMES
+from protocol.law import OPERATOR_NAMES, check_input_names, check_operator_names
 
 Probability = Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)]
 FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
@@ -42,11 +41,7 @@ class LawsConfig(_Section):
     @field_validator("inputs")
     @classmethod
     def _known_inputs(cls, value: list[str]) -> list[str]:
-        for position, name in enumerate(value):
-            try:
-                parse_input(name)
-            except ValueError as exc:
-                raise ValueError(f"inputs[{position}]: {exc}") from None
+        check_input_names(value)
         if len(set(value)) != len(value):
             raise ValueError("inputs repeats a name; list each input once")
         return value
@@ -54,14 +49,7 @@ class LawsConfig(_Section):
     @field_validator("operators")
     @classmethod
     def _known_operators(cls, value: list[str]) -> list[str]:
-        for position, name in enumerate(value):
-            if name not in OPERATOR_NAMES:
-                raise ValueError(
-                    f"operators[{position}] = {name!r} is not an operator; "
-                    f"use some of {', '.join(OPERATOR_NAMES)}"
-                )
-        if not value:
-            raise ValueError(f"operators is empty; list at least one of {', '.join(OPERATOR_NAMES)}")
+        check_operator_names(value)
         if len(set(value)) != len(value):
             raise ValueError("operators repeats a name; list each operator once")
         return value

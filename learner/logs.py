@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-import logging
 import sys
 from typing import Any
 
 import structlog
+
+from rt_loop.logs import structlog_settings
 
 
 class _StderrLogger:
@@ -26,18 +27,8 @@ def configure_logging(level: str = "info", json: bool | None = None) -> None:
     """Configure structlog for this process (JSON unless stderr is a terminal)."""
     if json is None:
         json = not sys.stderr.isatty()
-    renderer: structlog.types.Processor = (
-        structlog.processors.JSONRenderer() if json else structlog.dev.ConsoleRenderer(colors=False)
-    )
     structlog.configure(
-        processors=[
-            structlog.contextvars.merge_contextvars,
-            structlog.processors.add_log_level,
-            structlog.processors.TimeStamper(fmt="iso", utc=True),
-            structlog.processors.format_exc_info,
-            renderer,
-        ],
-        wrapper_class=structlog.make_filtering_bound_logger(logging.getLevelNamesMapping()[level.upper()]),
+        **structlog_settings(level, json),
         logger_factory=_factory,
         cache_logger_on_first_use=False,
     )

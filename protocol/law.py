@@ -37,6 +37,26 @@ DEFAULT_MAX_INSTRUCTIONS: int = 256
 """Upper bound used when the validating context names none (the loop sets its own)."""
 
 
+def check_operator_names(names: Sequence[str]) -> None:
+    """Raise ValueError naming the first unknown operator (or an empty list) and what to use."""
+    for position, name in enumerate(names):
+        if name not in OPERATOR_ARITY:
+            raise ValueError(
+                f"operators[{position}] = {name!r} is not an operator; use one of {', '.join(OPERATOR_NAMES)}"
+            )
+    if not names:
+        raise ValueError(f"operators is empty; list at least one of {', '.join(OPERATOR_NAMES)}")
+
+
+def check_input_names(names: Sequence[str]) -> None:
+    """Raise ValueError naming the first unknown input and the accepted spellings."""
+    for position, name in enumerate(names):
+        try:
+            parse_input(name)
+        except ValueError as exc:
+            raise ValueError(f"inputs[{position}]: {exc}") from None
+
+
 class LawSpec(BaseModel):
     """A self-contained control law as it travels on the wire and sits in the store.
 
@@ -77,14 +97,7 @@ class LawSpec(BaseModel):
     @field_validator("operators")
     @classmethod
     def _known_operators(cls, value: list[str]) -> list[str]:
-        for position, name in enumerate(value):
-            if name not in OPERATOR_ARITY:
-                raise ValueError(
-                    f"operators[{position}] = {name!r} is not an operator; "
-                    f"use one of {', '.join(OPERATOR_NAMES)}"
-                )
-        if not value:
-            raise ValueError(f"operators is empty; list at least one of {', '.join(OPERATOR_NAMES)}")
+        check_operator_names(value)
         return value
 
     @field_validator("constants")
@@ -100,11 +113,7 @@ class LawSpec(BaseModel):
     @field_validator("inputs")
     @classmethod
     def _known_inputs(cls, value: list[str]) -> list[str]:
-        for position, name in enumerate(value):
-            try:
-                parse_input(name)
-            except ValueError as exc:
-                raise ValueError(f"inputs[{position}]: {exc}") from None
+        check_input_names(value)
         return value
 
     @field_validator("instructions")
@@ -274,4 +283,6 @@ __all__ = [
     "OPERATOR_ARITY",
     "OPERATOR_NAMES",
     "LawSpec",
+    "check_input_names",
+    "check_operator_names",
 ]
