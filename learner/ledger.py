@@ -9,7 +9,7 @@ to the store before the evaluator is told it may drop it.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, cast
 
@@ -170,7 +170,10 @@ class Ledger:
             started = time.perf_counter()
             batch = self.evaluator.collect(self._collect_timeout_s)
             self.stats.wait_s += time.perf_counter() - started
-            fresh = [completed for completed in batch if completed.index in waiting]
+            # A loop may deliver two results for one index (a result it kept for a killed
+            # learner, and the re-run of the re-sent task): the first is recorded, and the
+            # acknowledgement of the index releases both.
+            fresh = _first_per_index(c for c in batch if c.index in waiting)
             stale = [c.index for c in batch if c.index not in waiting and c.index in self.recorded]
             for completed in batch:
                 if completed.index not in waiting and completed.index not in self.recorded:
@@ -243,3 +246,11 @@ class Ledger:
                 f"evaluation {completed.index}: the back end evaluated law {result.law_hash}, "
                 f"not the law {request.law_hash} it was sent"
             )
+
+
+def _first_per_index(results: Iterable[Completed]) -> list[Completed]:
+    """The first result of each evaluation index, in arrival order."""
+    first: dict[int, Completed] = {}
+    for completed in results:
+        first.setdefault(completed.index, completed)
+    return list(first.values())

@@ -99,10 +99,13 @@ def test___learner_killed_and_restarted___claims_what_the_loop_kept(tmp_path: Pa
         config = write_config(tmp_path, window_s=1.0, rest_s=0.2, generations=3)
         store = tmp_path / "c.sqlite"
         for at_least in (3, 12):
-            process = subprocess.Popen(
-                learn(config, store, loop.endpoint), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
-            )
-            kill_when(process, store, at_least)
+            log = tmp_path / f"learn-{at_least}.log"
+            with log.open("wb") as sink:
+                process = subprocess.Popen(learn(config, store, loop.endpoint), stdout=sink, stderr=sink)
+                try:
+                    kill_when(process, store, at_least)
+                except AssertionError as exc:
+                    raise AssertionError(f"{exc}; learner output:\n{log.read_text()[-3000:]}") from None
         done = subprocess.run(learn(config, store, loop.endpoint), capture_output=True, timeout=600)
         assert done.returncode == 0, done.stderr.decode()[-3000:]
         check_complete(store, 3)

@@ -336,3 +336,22 @@ def test___generation_zero_baseline___and_one_per_generation(tmp_path: Path) -> 
     )
     _, store, _ = run_campaign(once, 46, tmp_path / "once.sqlite")
     assert table(store, "SELECT COUNT(*) FROM evaluations WHERE kind = 'baseline'") == [(1,)]
+
+
+class _TwiceEvaluator(FakeEvaluator):
+    """Delivers every result twice in one batch, as a loop does that re-sends a kept result."""
+
+    def collect(self, timeout_s: float) -> list[Any]:
+        done = super().collect(timeout_s)
+        return [c for c in done for _ in (0, 1)]
+
+
+def test___a_result_delivered_twice___is_recorded_once_and_changes_nothing(tmp_path: Path) -> None:
+    _, once, _ = run_campaign(small_config(), 5, tmp_path / "once.sqlite")
+    _, twice, evaluator = run_campaign(small_config(), 5, tmp_path / "twice.sqlite", _TwiceEvaluator())
+    indices = [row[0] for row in table(twice, "SELECT idx FROM evaluations ORDER BY idx")]
+    assert indices == list(range(len(indices)))
+    assert table(twice, "SELECT idx, j FROM evaluations ORDER BY idx") == table(
+        once, "SELECT idx, j FROM evaluations ORDER BY idx"
+    )
+    assert sorted(set(evaluator.acknowledged)) == indices
