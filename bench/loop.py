@@ -116,7 +116,7 @@ def handling_in_process(repeats: int = 2000) -> None:
     _figure("decode_validate_compile_p99_us", float(np.percentile(times, 99)))
 
 
-def loop(seconds: float, cpu: int | None, workdir: Path) -> None:
+def loop(seconds: float, cpu: int | None, workdir: Path, settings: list[str] | None = None) -> None:
     """The paced loop with the simulated plant and law (a), kept busy for ``seconds``."""
     ready = workdir / "ready"
     command = [
@@ -145,6 +145,8 @@ def loop(seconds: float, cpu: int | None, workdir: Path) -> None:
         "--set",
         "fault_missed_per_window=1000000000",
     ]
+    for setting in settings or []:
+        command += ["--set", setting]
     if cpu is not None:
         command += ["--cpu", str(cpu)]
     with open(workdir / "loop.log", "wb") as log:
@@ -217,6 +219,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=20.0, help="length of each phase")
     parser.add_argument("--cpu", type=int, default=None, help="CPU of the loop (default: the last)")
+    parser.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="a LoopConfig key for the loop phase"
+    )
     args = parser.parse_args()
     cpu = args.cpu if args.cpu is not None else default_cpu()
     load = _start_load(cpu)
@@ -226,7 +231,7 @@ def main() -> None:
         _figure("load_process", int(load is not None))
         floor(args.seconds, cpu)
         with tempfile.TemporaryDirectory(prefix="lgpc-bench-loop-") as workdir:
-            loop(args.seconds, cpu, Path(workdir))
+            loop(args.seconds, cpu, Path(workdir), args.set)
     finally:
         if load is not None:
             load.kill()
