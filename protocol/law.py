@@ -16,7 +16,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
-from protocol.inputs import INPUT_SYNTAX_HELP, parse_input
+from protocol.inputs import INPUT_SYNTAX_HELP, InputKind, parse_input
 
 OPERATOR_NAMES: tuple[str, ...] = ("+", "-", "*", "/", "sin", "cos", "tanh", "log10")
 """Every operator the kernel knows; the position is the kernel's opcode."""
@@ -241,7 +241,7 @@ class LawSpec(BaseModel):
     def reads_only_harmonics(self) -> bool:
         """True when the effective law reads no sensor (a purely open-loop forcing)."""
         used = self.registers_read()
-        return all(parse_input(self.inputs[r]).kind.name == "HARMONIC" for r in used)
+        return all(parse_input(self.inputs[r]).kind is InputKind.HARMONIC for r in used)
 
     def registers_read(self) -> set[int]:
         """Input registers whose initial (signal) value the effective law reads."""
