@@ -51,7 +51,8 @@ def test___killed_at_several_points___resumes_to_the_uninterrupted_campaign(tmp_
     terminated = subprocess.Popen(campaign(config, store), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     kill_when(terminated, store, int(0.9 * total), signum=signal.SIGTERM)
     _, err = terminated.communicate(timeout=60)
-    assert terminated.returncode == 130 and b"run the same command again to resume" in err
+    message = err.decode()[-3000:]
+    assert terminated.returncode == 130 and b"run the same command again to resume" in err, message
     resumed = subprocess.run(campaign(config, store), capture_output=True, timeout=300)
     assert resumed.returncode == 0, resumed.stderr.decode()[-2000:]
 

@@ -93,3 +93,34 @@ def test___elapsed_time___sums_over_runs(tmp_path: Path) -> None:
         ("first",),
         ("second",),
     ]
+
+
+class _InterruptAfterBegin:
+    """A connection that raises KeyboardInterrupt (SIGTERM's handler) right after BEGIN runs."""
+
+    def __init__(self, db: sqlite3.Connection) -> None:
+        self.db = db
+        self.armed = True
+
+    def execute(self, sql: str, *parameters: Any) -> Any:
+        cursor = self.db.execute(sql, *parameters)
+        if sql == "BEGIN IMMEDIATE" and self.armed:
+            self.armed = False
+            raise KeyboardInterrupt
+        return cursor
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.db, name)
+
+
+def test___interrupt_right_after_begin___rolled_back_and_the_run_status_still_written(tmp_path: Path) -> None:
+    store = CampaignStore(tmp_path / "c.sqlite")
+    store.begin_run("first", "fake")
+    real = store._db
+    store._db = _InterruptAfterBegin(real)  # type: ignore[assignment]
+    with pytest.raises(KeyboardInterrupt):
+        store.touch_run()
+    store._db = real
+    store.touch_run("interrupted")
+    assert [tuple(r) for r in store.query("SELECT status FROM runs")] == [("interrupted",)]
+    store.close()
