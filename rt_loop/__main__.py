@@ -146,6 +146,7 @@ def run_loop(args: argparse.Namespace) -> int:
         )
         return EXIT_OK
     from rt_loop import sd_notify
+    from rt_loop.companion import CompanionError
     from rt_loop.daemon import LoopDaemon
     from rt_loop.logs import configure_logging
 
@@ -167,6 +168,9 @@ def run_loop(args: argparse.Namespace) -> int:
     except DaqError as exc:
         print(f"lgpc loop: the DAQ failed: {exc}", file=sys.stderr)
         status = EXIT_DAQ
+    except CompanionError as exc:
+        print(f"lgpc loop: cannot serve clients: {exc}", file=sys.stderr)
+        status = EXIT_CRASH
     except Exception:
         structlog.get_logger("rt_loop").exception("loop_failed")
         status = EXIT_CRASH
@@ -174,6 +178,8 @@ def run_loop(args: argparse.Namespace) -> int:
         signal.alarm(max(1, round(config.shutdown_timeout_s)))
         daemon.shutdown()
         signal.alarm(0)
+    if daemon.companion_lost and status == EXIT_OK:
+        status = EXIT_CRASH
     return status
 
 

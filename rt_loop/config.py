@@ -103,6 +103,10 @@ class LoopConfig(BaseModel):
     )
     sim_variant: str = Field(default="default", description="named plant variant from sim_plant_file")
     sim_multi_input: bool = Field(default=True, description="simulated plant with 4 independent edges")
+    companion: bool = Field(
+        default=True,
+        description="serve the socket from a forked companion process (decode, validate, compile, lease)",
+    )
     fused_sim: bool = Field(
         default=True, description="plant step and kernel as one numba call (simulated DAQ)"
     )

@@ -1,9 +1,12 @@
-"""The loop daemon: one thread running the tick, the state machine and the protocol in its slack.
+"""The loop daemon: one thread running the tick and the state machine; the protocol beside it.
 
 Per tick: wait for the deadline (sleep then spin; the DAQ's sample clock on hardware), read,
 run the kernel, write, time it. After the write, in the slack before the next deadline:
-at most one message, then (every ``_HOUSEKEEPING_TICKS``) the lease, heartbeats, resends,
-result finalisation (only once the valves are OFF), logs and the systemd watchdog.
+at most one message, then (every ``_HOUSEKEEPING_TICKS``) result finalisation (only once
+the valves are OFF), logs and the systemd watchdog. With ``companion`` (the default) the
+ZeroMQ socket, decoding, validation, compiling and the lease live in a forked companion
+process (``rt_loop.companion``) and a "message" here is one frame of its link: a packed job,
+a lease change or a forwarded request; without it this thread serves the socket itself.
 Nothing here logs, validates or allocates between a deadline and its write.
 """
 
@@ -35,10 +38,12 @@ from protocol.messages import (
 from protocol.rig import RigConfig
 from rt_loop import kernel
 from rt_loop import layout as L
+from rt_loop.companion import CompanionProcess, start_companion
 from rt_loop.compile import OFF_LAW
 from rt_loop.config import LoopConfig
 from rt_loop.fused import fused_arguments, sim_tick, warm_up_fused
-from rt_loop.jobs import Job, prepare
+from rt_loop.jobs import Job, job_from_frame, prepare
+from rt_loop.link import Link, LinkClosedError
 from rt_loop.outcome import BaselineRef, ResultContext, build_result
 from rt_loop.realtime import (
     RealtimeReport,
@@ -90,6 +95,13 @@ class LoopDaemon(RequestHandlers):
         self.handle_slack_ns = int(config.handle_slack_us * 1000)
         self.serve = serve
         self.server: LoopServer | None = None
+        self.link: Link | None = None
+        self.companion: CompanionProcess | None = None
+        self.companion_lost = False
+        self._enqueued_seq = 0
+        self._mirror_dirty = True
+        self._lease_client: str | None = None
+        self._front_stats: dict[str, list[float]] = {}
         self.outbox: list[tuple[bytes, BaseModel | bytes]] = []
         self.loop_id = uuid4().hex[:12]
         self.spool = Spool(config.spool_dir)
@@ -189,12 +201,26 @@ class LoopDaemon(RequestHandlers):
         warm_up_replay()
         if self.fused is not None:
             warm_up_fused(self.fused)
+        for pending in self.spool.pending():
+            self._check_spooled(*pending)
+        rt_wanted = self.config.realtime and self.clock != "unpaced"
+        cpu = self.config.cpu if self.config.cpu is not None else default_cpu()
+        if self.serve and self.config.companion:
+            self.companion = start_companion(
+                self.config, self.rig, self.loop_id, self.rate_hz, self.clock, cpu
+            )
+            self.link = self.companion.link
+            try:
+                self.companion.wait_ready()
+            except BaseException:
+                self.companion.stop()
+                self.companion = None
+                self.link = None
+                raise
         self.daq.start()
         self.daq.write(self.u)
         self.daq.safe_state()
-        rt_wanted = self.config.realtime and self.clock != "unpaced"
-        cpu = self.config.cpu if self.config.cpu is not None else default_cpu()
-        if self.serve:
+        if self.serve and self.link is None:
             self.server = LoopServer(
                 self.config.endpoint,
                 max_message_bytes=self.config.max_message_bytes,
@@ -209,8 +235,8 @@ class LoopDaemon(RequestHandlers):
             mlock=self.config.mlock,
             timer_slack_ns=self.config.timer_slack_ns,
         )
-        for pending in self.spool.pending():
-            self._check_spooled(*pending)
+        if self.link is not None:
+            self._publish_state()
         log.info(
             "loop_ready",
             endpoint=self.endpoint,
@@ -220,6 +246,7 @@ class LoopDaemon(RequestHandlers):
             realtime_missing=self.realtime.missing,
             unacked=len(self.spool),
             loop_id=self.loop_id,
+            companion_pid=self.companion.pid if self.companion is not None else None,
         )
         if self.config.freeze_gc and self.clock != "unpaced":
             freeze_gc(self.realtime)
@@ -234,6 +261,8 @@ class LoopDaemon(RequestHandlers):
     @property
     def endpoint(self) -> str:
         """The bound endpoint (the real port when the configured one was ``*``)."""
+        if self.companion is not None:
+            return self.companion.endpoint
         return self.server.endpoint if self.server is not None else ""
 
     def install_signal_handlers(self) -> None:
@@ -262,6 +291,8 @@ class LoopDaemon(RequestHandlers):
         self.shutting_down = True
         self.notify("STOPPING=1")
         self.daq.safe_state()
+        if self.link is not None:
+            self._publish_state()
         self.kstate.i[L.I_LINE : L.I_LINE + L.NL] = 0
         drop_realtime(self.realtime)
         latched = getattr(self.daq, "latched_lines", None)
@@ -282,6 +313,11 @@ class LoopDaemon(RequestHandlers):
         if self.server is not None:
             self.server.close()
             self.server = None
+        if self.companion is not None:
+            if self.link is not None and not self.link.peer_gone:
+                self._publish_state()
+            self.companion.stop()
+            self.companion = None
         log.info("loop_stopped", unacked=len(self.spool), ticks=self.ticks_run, missed=self.missed_total)
 
     # ------------------------------------------------------------------ the tick
@@ -305,7 +341,7 @@ class LoopDaemon(RequestHandlers):
         run_comp = self.run_compute
         cp_view = self.cp_view
         aux_view = self.aux_view
-        server = self.server
+        server: LoopServer | Link | None = self.server if self.server is not None else self.link
         slack = self.handle_slack_ns
         sim_diag = self.sim_diag
         fused = self.fused
@@ -406,8 +442,14 @@ class LoopDaemon(RequestHandlers):
                     self._next_housekeeping = self.ticks_run + _HOUSEKEEPING_TICKS
                 else:
                     self._next_housekeeping = self.ticks_run + 1
+            if (
+                self._mirror_dirty
+                and self.link is not None
+                and (not software or deadline + period - pc() > slack)
+            ):
+                self._publish_state()
 
-    def _sleep_serving(self, deadline_ns: int, server: LoopServer) -> int:
+    def _sleep_serving(self, deadline_ns: int, server: LoopServer | Link) -> int:
         """Sleep-then-spin to the deadline, handling messages that arrive while there is time for them.
 
         The sleep is a select() on the socket's descriptor, so a request is handled within tens of
@@ -452,6 +494,7 @@ class LoopDaemon(RequestHandlers):
 
     def _transition(self, target: LoopState, reason: str) -> None:
         check_transition(self.state, target)
+        self._mirror_dirty = True
         self._log_queue.append(
             {
                 "event": "transition",
@@ -635,7 +678,7 @@ class LoopDaemon(RequestHandlers):
             id=job.request_id, result_id=result_id, eval_id=job.eval_id, result=result, unforced_cp=unforced
         )
         payload = codec.encode(message)
-        self.spool.put(result_id, payload)
+        spooled = self.spool.put(result_id, payload)
         if job.kind == "baseline":
             self._last_baseline_reasons = list(result.invalid_reasons)
             if result.valid:
@@ -655,9 +698,13 @@ class LoopDaemon(RequestHandlers):
                 "lateness_p999_us": result.timing.lateness_p999_us,
             }
         )
-        holder = self._holder()
-        if holder is not None:
-            self._send(holder, payload)
+        self._mirror_dirty = True
+        if self.link is not None:
+            self.link.send("result", result_id=result_id, path=str(spooled))
+        else:
+            holder = self._holder()
+            if holder is not None:
+                self._send(holder, payload)
         if self.state is not LoopState.FAULT:
             if job.window_missed > self.config.fault_missed_per_window:
                 self._enter_fault(
@@ -721,6 +768,11 @@ class LoopDaemon(RequestHandlers):
     def _housekeeping(self, now_ns: int) -> None:
         server = self.server
         config = self.config
+        link = self.link
+        if link is not None:
+            link.flush()
+            if link.peer_gone and not link.readable() and not self.companion_lost:
+                self._companion_gone()
         if server is not None:
             lease = server.lease
             if lease is not None and lease.lapsed(now_ns, config.lease_timeout_s):
@@ -745,7 +797,7 @@ class LoopDaemon(RequestHandlers):
         if self._pitot_index() is not None:
             self._sample_pitot()
         holder = self._holder()
-        if holder is not None:
+        if holder is not None and link is None:
             if not self._resend and now_ns >= self._next_resend_ns:
                 self._resend.extend(self.spool.ids())
                 self._next_resend_ns = now_ns + int(config.resend_interval_s * 1e9)
@@ -761,6 +813,94 @@ class LoopDaemon(RequestHandlers):
             self._each_second(now_ns)
         elif self._log_queue:
             self._flush_logs()
+
+    # ------------------------------------------------------------------ the companion's link
+
+    def _service_one(self, server: LoopServer | Link) -> None:
+        if not isinstance(server, Link):
+            super()._service_one(server)
+            return
+        start = time.perf_counter_ns()
+        try:
+            frame = server.receive()
+        except LinkClosedError:
+            if not self.companion_lost:
+                self._companion_gone()
+            return
+        if frame is None:
+            return
+        kind = self._apply_frame(frame)
+        elapsed = time.perf_counter_ns() - start
+        self.handle_ns.record(elapsed)
+        by_type = self.handle_ns_by_type.get(kind)
+        if by_type is None:
+            by_type = self.handle_ns_by_type[kind] = Histogram()
+        by_type.record(elapsed)
+
+    def _apply_frame(self, frame: dict[str, Any]) -> str:
+        """Act on one frame from the companion; returns what it was (for the handling histograms)."""
+        kind = frame["kind"]
+        if kind == "enqueue":
+            self._apply_enqueue(frame["seq"], frame["job"])
+            return "enqueue"
+        if kind == "forward":
+            if frame["front_stats"]:
+                self._front_stats = frame["front_stats"]
+            return self.handle_payload(frame["identity"], frame["payload"])
+        if kind == "lease":
+            client_id = frame["client_id"]
+            if client_id is None:
+                self._lease_lapsed(frame["reason"])
+            else:
+                self._lease_client = client_id
+                self._local_holder = b""
+                self._mirror_dirty = True
+                self._log_queue.append({"event": "lease_taken", "client_id": client_id})
+            return "lease"
+        self._log_queue.append({"event": "link_frame_unknown", "frame_kind": kind})
+        return "unknown"
+
+    def _apply_enqueue(self, seq: int, packed: dict[str, Any]) -> None:
+        """Queue a job the companion accepted (or reject it if the loop stopped or faulted meanwhile)."""
+        job = job_from_frame(packed)
+        self._enqueued_seq = seq
+        self._mirror_dirty = True
+        if self.shutting_down:
+            self._reject_dropped(job, ErrorCode.SHUTTING_DOWN, "the loop is stopping")
+        elif self.state is LoopState.FAULT:
+            self._reject_dropped(
+                job, ErrorCode.FAULT, f"the loop is in FAULT ({self.fault_reason}); send reset"
+            )
+        else:
+            self._enqueue(job)
+
+    def _publish_state(self) -> None:
+        """Send the companion what admission and ``welcome`` read: state, queue, baseline, clock."""
+        assert self.link is not None
+        self._mirror_dirty = False
+        job = self.current
+        self.link.send(
+            "state",
+            state=self.state.value,
+            phase=self.phase,
+            fault_reason=self.fault_reason,
+            shutting_down=self.shutting_down,
+            clock=self.clock,
+            q_pa=self.q_pa,
+            realtime_granted=self.realtime.granted,
+            realtime_missing=list(self.realtime.missing),
+            enqueued_seq=self._enqueued_seq,
+            current=None if job is None else [job.eval_id, job.kind],
+            queued=[[queued.eval_id, queued.kind] for queued in self.queue],
+            baseline_id=self.baseline.result_id if self.baseline is not None else None,
+            baseline_reasons=list(self._last_baseline_reasons),
+        )
+
+    def _companion_gone(self) -> None:
+        """No one can reach the loop any more: stop (valves OFF, results kept in the spool)."""
+        self.companion_lost = True
+        log.error("companion_lost", detail="the companion process exited; the loop stops", tick=self.k)
+        self.request_stop()
 
     def _watchdog(self, now_ns: int) -> None:
         """WATCHDOG=1 only while the last period missed few deadlines (and not in FAULT)."""

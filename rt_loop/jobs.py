@@ -11,6 +11,7 @@ import hashlib
 import math
 from dataclasses import dataclass, field
 from datetime import datetime
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -195,6 +196,53 @@ def max_replay_ticks(config: LoopConfig, rate_hz: int) -> int:
     return min(math.ceil(config.max_window_s * rate_hz), config.max_message_bytes // 4)
 
 
+def job_to_frame(job: Job) -> dict[str, Any]:
+    """A queued job as a plain map for the loop link (the packed law travels as raw bytes)."""
+    compiled = job.compiled
+    return {
+        "job_kind": job.kind,
+        "eval_id": job.eval_id,
+        "request_id": job.request_id,
+        "law_i": compiled.law_i.tobytes(),
+        "law_f": compiled.law_f.tobytes(),
+        "compiled_hash": compiled.law_hash,
+        "n_outputs": compiled.n_outputs,
+        "inputs_read": list(compiled.inputs_read),
+        "n_effective": compiled.n_effective,
+        "law_hash": job.law_hash,
+        "settle_ticks": job.settle_ticks,
+        "window_ticks": job.window_ticks,
+        "record_trace": job.record_trace,
+        "unforced_ticks": job.unforced_ticks,
+        "replay": None if job.replay is None else job.replay.tobytes(),
+    }
+
+
+def job_from_frame(frame: dict[str, Any]) -> Job:
+    """The Job that ``job_to_frame`` packed (arrays copied out of the frame's bytes)."""
+    compiled = CompiledLaw(
+        law_i=np.frombuffer(frame["law_i"], dtype=np.int32).copy(),
+        law_f=np.frombuffer(frame["law_f"], dtype=np.float64).copy(),
+        law_hash=frame["compiled_hash"],
+        n_outputs=frame["n_outputs"],
+        inputs_read=tuple(frame["inputs_read"]),
+        n_effective=frame["n_effective"],
+    )
+    replay = frame["replay"]
+    return Job(
+        frame["job_kind"],
+        frame["eval_id"],
+        frame["request_id"],
+        compiled,
+        frame["law_hash"],
+        frame["settle_ticks"],
+        frame["window_ticks"],
+        frame["record_trace"],
+        unforced_ticks=frame["unforced_ticks"],
+        replay=None if replay is None else commands_from_bytes(replay),
+    )
+
+
 def prepare(job: Job, n_aux: int) -> None:
     """Allocate the job's trace buffers (while valves are OFF, never during a window)."""
     if job.record_trace:
@@ -210,6 +258,8 @@ __all__ = [
     "baseline_job",
     "check_inputs",
     "evaluate_job",
+    "job_from_frame",
+    "job_to_frame",
     "max_replay_ticks",
     "prepare",
 ]

@@ -42,6 +42,7 @@ from protocol.messages import (
 )
 from protocol.version import SOFTWARE_VERSION
 from rt_loop.jobs import Job, JobRejectedError, baseline_job, evaluate_job, max_replay_ticks
+from rt_loop.link import Link
 from rt_loop.server import LoopServer
 from rt_loop.states import LoopState
 from rt_loop.timing import Histogram, timing_stats
@@ -67,6 +68,7 @@ class RequestHandlers:
         rig: RigConfig
         daq: DaqBackend
         server: LoopServer | None
+        link: Link | None
         spool: Spool
         outbox: list[tuple[bytes, BaseModel | bytes]]
         realtime: RealtimeReport
@@ -103,6 +105,9 @@ class RequestHandlers:
         _last_baseline_reasons: list[str]
         _started_ns: int
         _chores_due: bool
+        _mirror_dirty: bool
+        _lease_client: str | None
+        _front_stats: dict[str, list[float]]
 
         def _transition(self, target: LoopState, reason: str) -> None: ...
         def _begin_rest(self, reason: str) -> None: ...
@@ -111,7 +116,10 @@ class RequestHandlers:
 
     def _send(self, identity: bytes, message: BaseModel | bytes) -> None:
         server = self.server
-        if server is None:
+        if server is None and self.link is not None:
+            payload = message if isinstance(message, bytes) else codec.encode(message)
+            self.link.send("send", identity=identity, payload=payload)
+        elif server is None:
             self.outbox.append((identity, message))
         elif isinstance(message, bytes):
             server.send_bytes(identity, message)
@@ -291,10 +299,15 @@ class RequestHandlers:
                 ),
             )
             return
-        self.queue.append(job)
         self._send(identity, Accepted(id=request_id, eval_id=eval_id, queue_position=pending))
+        self._enqueue(job)
+
+    def _enqueue(self, job: Job) -> None:
+        """Queue an accepted job (and leave IDLE for its rest)."""
+        self.queue.append(job)
+        self._mirror_dirty = True
         if self.state is LoopState.IDLE:
-            self._begin_rest(f"{eval_id} queued")
+            self._begin_rest(f"{job.eval_id} queued")
 
     def _no_baseline_message(self) -> str:
         if self._last_baseline_reasons:
@@ -329,11 +342,12 @@ class RequestHandlers:
     def status(self, request_id: Any = None) -> Status:
         """The loop's state as a ``status`` reply."""
         lease = self.server.lease if self.server is not None else None
+        by_type = self._handling_by_type()
         return Status(
             id=request_id,
             state=self.state.value,
             phase=self.phase,
-            lease_holder=lease.client_id if lease is not None else None,
+            lease_holder=lease.client_id if lease is not None else self._lease_client,
             running=self.current.eval_id if self.current is not None else None,
             queued=[job.eval_id for job in self.queue],
             unacked=self.spool.ids(),
@@ -364,14 +378,32 @@ class RequestHandlers:
                 self.realtime.granted,
             ),
             chore_max_us=self.chore_ns.max_us,
-            messages_handled=self.handle_ns.count,
+            messages_handled=self._messages_handled(),
             handle_p99_us=self.handle_ns.quantile_us(0.99),
             handle_max_us=self.handle_ns.max_us,
-            handle_p50_us_by_type={k: h.quantile_us(0.5) for k, h in self.handle_ns_by_type.items()},
-            handle_p99_us_by_type={k: h.quantile_us(0.99) for k, h in self.handle_ns_by_type.items()},
-            handle_count_by_type={k: h.count for k, h in self.handle_ns_by_type.items()},
+            handle_p50_us_by_type=by_type[0],
+            handle_p99_us_by_type=by_type[1],
+            handle_count_by_type=by_type[2],
             dropped_sends=self.server.dropped_sends if self.server is not None else 0,
         )
+
+    def _handling_by_type(self) -> tuple[dict[str, float], dict[str, float], dict[str, int]]:
+        """Handling p50, p99 (us) and counts by message type; with a companion, its figures and ours."""
+        prefix = "loop_" if self.link is not None else ""
+        p50 = {prefix + k: h.quantile_us(0.5) for k, h in self.handle_ns_by_type.items()}
+        p99 = {prefix + k: h.quantile_us(0.99) for k, h in self.handle_ns_by_type.items()}
+        count = {prefix + k: h.count for k, h in self.handle_ns_by_type.items()}
+        for kind, (front_p50, front_p99, front_count) in self._front_stats.items():
+            p50[kind] = front_p50
+            p99[kind] = front_p99
+            count[kind] = int(front_count)
+        return p50, p99, count
+
+    def _messages_handled(self) -> int:
+        """Client messages handled: by the companion when there is one (it serves the socket)."""
+        if self.link is not None:
+            return int(sum(count for _, _, count in self._front_stats.values()))
+        return self.handle_ns.count
 
     def _on_abort(self, identity: bytes, request: Abort) -> None:
         if not self._lease_gate(identity, request.id, request.eval_id):
@@ -380,6 +412,7 @@ class RequestHandlers:
         self._send(identity, Ok(id=request.id, aborted=aborted))
 
     def _abort(self, eval_id: str | None) -> list[str]:
+        self._mirror_dirty = True
         aborted = [job.eval_id for job in self.queue if eval_id is None or job.eval_id == eval_id]
         self.queue = deque(job for job in self.queue if eval_id is not None and job.eval_id != eval_id)
         job = self.current
@@ -395,6 +428,7 @@ class RequestHandlers:
         return aborted
 
     def _begin_rest_from_current(self, reason: str) -> None:
+        self._mirror_dirty = True
         if self.state is LoopState.REST:
             self.current = self.queue.popleft()
             self.phase_left = max(self.phase_left, GUARD_MIN_TICKS)
@@ -445,7 +479,10 @@ class RequestHandlers:
         """Drop the queue and the lease; a running evaluation finishes and its result is kept."""
         server = self.server
         lease = server.release_lease() if server is not None else None
+        client_id = lease.client_id if lease is not None else self._lease_client
         self._local_holder = None
+        self._lease_client = None
+        self._mirror_dirty = True
         dropped = [job.eval_id for job in self.queue]
         self.queue.clear()
         job = self.current
@@ -455,7 +492,7 @@ class RequestHandlers:
         self._log_queue.append(
             {
                 "event": "lease_released",
-                "client_id": lease.client_id if lease else None,
+                "client_id": client_id,
                 "reason": reason,
                 "dropped": dropped,
                 "running": self.current.eval_id if self.current else None,

@@ -136,9 +136,9 @@ class LoopServer:
         lease, self.lease = self.lease, None
         return lease
 
-    def close(self) -> None:
-        """Close the socket (linger 0) and the context."""
-        self.socket.close(linger=0)
+    def close(self, linger_ms: int = 0) -> None:
+        """Close the socket (waiting up to ``linger_ms`` for queued sends) and the context."""
+        self.socket.close(linger=linger_ms)
         self.context.term()
 
 

@@ -57,6 +57,19 @@ class Spool:
         entry[0].unlink(missing_ok=True)
         return True
 
+    def adopt(self, result_id: str, path: Path) -> bytes | None:
+        """Take in a result another process spooled at ``path`` (the companion's view); None if gone."""
+        try:
+            payload = path.read_bytes()
+        except FileNotFoundError:
+            return None
+        self._entries[result_id] = (path, payload)
+        return payload
+
+    def forget(self, result_id: str) -> bool:
+        """Drop a result from memory without touching its file (the process that owns it deletes it)."""
+        return self._entries.pop(result_id, None) is not None
+
     def quarantine(self, result_id: str) -> Path | None:
         """Move an unreadable result aside (``bad/``) so it is neither sent nor lost."""
         entry = self._entries.pop(result_id, None)

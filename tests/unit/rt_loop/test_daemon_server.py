@@ -1,4 +1,4 @@
-"""The daemon behind its real ROUTER socket, driven tick by tick from DEALER sockets in this process."""
+"""The daemon serving its own ROUTER socket (companion = false), driven tick by tick from DEALER sockets."""
 
 from __future__ import annotations
 
@@ -54,7 +54,7 @@ def context() -> Iterator[Sockets]:
 
 
 def _daemon(tmp_path: Path, **overrides: Any) -> LoopDaemon:
-    config = loop_config(tmp_path, endpoint="tcp://127.0.0.1:*", **overrides)
+    config = loop_config(tmp_path, endpoint="tcp://127.0.0.1:*", companion=False, **overrides)
     daemon = LoopDaemon(config, RIG, RecordingDaq())
     daemon.start()
     return daemon
