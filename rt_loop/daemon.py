@@ -57,9 +57,10 @@ from rt_loop.recorder import write_trace
 from rt_loop.replay import replay_tick, warm_up_replay
 from rt_loop.requests import RequestHandlers
 from rt_loop.server import LoopServer
+from rt_loop.spin_tick import T_DONE, T_WAKE, new_times, spin_tick, warm_up_spin_tick
 from rt_loop.spool import Spool
 from rt_loop.states import LoopState, check_transition
-from rt_loop.timing import Histogram, wait_until
+from rt_loop.timing import Histogram, sleep_until, wait_until
 from sim_plant.layout import D_M, D_V3
 
 log = structlog.get_logger("rt_loop")
@@ -201,6 +202,7 @@ class LoopDaemon(RequestHandlers):
         warm_up_replay()
         if self.fused is not None:
             warm_up_fused(self.fused)
+            warm_up_spin_tick(self.fused)
         for pending in self.spool.pending():
             self._check_spooled(*pending)
         rt_wanted = self.config.realtime and self.clock != "unpaced"
@@ -346,6 +348,9 @@ class LoopDaemon(RequestHandlers):
         sim_diag = self.sim_diag
         fused = self.fused
         fused_tick: Any = sim_tick
+        spin_fused: Any = spin_tick
+        fa: tuple[Any, ...] = fused if fused is not None else ()
+        times = new_times()
         stop_at = None if max_ticks is None else self.ticks_run + max_ticks
         if hardware:
             anchor_ns = pc()
@@ -353,7 +358,19 @@ class LoopDaemon(RequestHandlers):
         while self._stop_signal is None and (stop_at is None or self.ticks_run < stop_at):
             k = self.k + 1
             self.k = k
-            if software:
+            in_numba = software and fused is not None and self.replay_cmds is None
+            if in_numba:
+                # sleep here, spin and tick inside one numba call: no Python between the wake and the write
+                deadline = self.t0_ns + k * period
+                if server is None:
+                    sleep_until(deadline, margin)
+                else:
+                    self._sleep_serving(deadline, server, spin=False)
+                spin_fused(
+                    *fa, self.law_i, self.law_f, sf, si, self.job_k, self.in_window, u, deadline, times
+                )
+                wake = int(times[T_WAKE])
+            elif software:
                 deadline = self.t0_ns + k * period
                 wake = (
                     wait_until(deadline, margin) if server is None else self._sleep_serving(deadline, server)
@@ -367,7 +384,9 @@ class LoopDaemon(RequestHandlers):
                     server.wait_readable(1)
                 wake = pc()
                 deadline = wake
-            if fused is not None and self.replay_cmds is None:
+            if in_numba:
+                pass
+            elif fused is not None and self.replay_cmds is None:
                 fused_tick(*fused, self.law_i, self.law_f, sf, si, self.job_k, self.in_window, u)
             else:
                 try:
@@ -399,7 +418,7 @@ class LoopDaemon(RequestHandlers):
                     daq.write(u)
                 except DaqError as exc:
                     self._enter_fault(f"DAQ write failed: {exc}")
-            done = pc()
+            done = int(times[T_DONE]) if in_numba else pc()
             self.ticks_run += 1
             lateness = wake - deadline
             compute = done - wake
@@ -449,12 +468,13 @@ class LoopDaemon(RequestHandlers):
             ):
                 self._publish_state()
 
-    def _sleep_serving(self, deadline_ns: int, server: LoopServer | Link) -> int:
+    def _sleep_serving(self, deadline_ns: int, server: LoopServer | Link, spin: bool = True) -> int:
         """Sleep-then-spin to the deadline, handling messages that arrive while there is time for them.
 
         The sleep is a select() on the socket's descriptor, so a request is handled within tens of
         microseconds instead of at the end of the next tick; only with ``handle_slack_us`` plus the
-        sleep margin left before the deadline.
+        sleep margin left before the deadline. ``spin=False`` returns at the margin (``spin_tick``
+        spins the rest itself).
         """
         pc = time.perf_counter_ns
         margin = self.margin_ns
@@ -473,7 +493,7 @@ class LoopDaemon(RequestHandlers):
                 break
             select.select(fd, (), (), remaining * 1e-9)
         now = pc()
-        while now < deadline_ns:
+        while spin and now < deadline_ns:
             now = pc()
         return now
 

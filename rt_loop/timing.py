@@ -77,14 +77,18 @@ class Histogram:
 
 def wait_until(deadline_ns: int, margin_ns: int) -> int:
     """Sleep until ``margin_ns`` before the deadline, spin to it; return the wake time (ns)."""
-    now = time.perf_counter_ns()
-    remaining = deadline_ns - now
-    if remaining > margin_ns:
-        time.sleep((remaining - margin_ns) * 1e-9)
+    sleep_until(deadline_ns, margin_ns)
     now = time.perf_counter_ns()
     while now < deadline_ns:
         now = time.perf_counter_ns()
     return now
+
+
+def sleep_until(deadline_ns: int, margin_ns: int) -> None:
+    """Sleep until ``margin_ns`` before the deadline (the caller spins the rest)."""
+    remaining = deadline_ns - time.perf_counter_ns()
+    if remaining > margin_ns:
+        time.sleep((remaining - margin_ns) * 1e-9)
 
 
 @dataclass(frozen=True)
@@ -137,4 +141,12 @@ def timing_stats(
     )
 
 
-__all__ = ["HISTOGRAM_BINS_US", "FloorStats", "Histogram", "run_floor", "timing_stats", "wait_until"]
+__all__ = [
+    "HISTOGRAM_BINS_US",
+    "FloorStats",
+    "Histogram",
+    "run_floor",
+    "sleep_until",
+    "timing_stats",
+    "wait_until",
+]
