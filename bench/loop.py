@@ -72,7 +72,7 @@ def floor(seconds: float, cpu: int | None) -> None:
 
 
 def tick_path(ticks: int = 20_000) -> None:
-    """The fused tick (plant step + kernel + latch) alone: back to back, then paced by the clock."""
+    """The fused tick (plant step + kernel + latch) alone: back to back, paced, then spin_tick paced."""
     from hw_drivers.sim_daq import SimulatedDaq
     from protocol.rig import RigConfig
     from rt_loop import kernel
@@ -88,6 +88,7 @@ def tick_path(ticks: int = 20_000) -> None:
     state = kernel.new_state()
     u = np.zeros(4, dtype=np.uint8)
     tick: Any = sim_tick
+    p99: dict[str, float] = {}
     for paced in (False, True):
         times = np.empty(ticks)
         t0 = time.perf_counter_ns() + PERIOD_NS
@@ -98,8 +99,45 @@ def tick_path(ticks: int = 20_000) -> None:
             tick(*arguments, law.law_i, law.law_f, state.f, state.i, k, True, u)
             times[k] = (time.perf_counter_ns() - start) / 1000
         name = "paced" if paced else "back_to_back"
+        p99[name] = float(np.percentile(times[100:], 99))
         _figure(f"fused_tick_{name}_p50_us", float(np.percentile(times[100:], 50)))
-        _figure(f"fused_tick_{name}_p99_us", float(np.percentile(times[100:], 99)))
+        _figure(f"fused_tick_{name}_p99_us", p99[name])
+    spin_p99 = spin_tick_paced(ticks)
+    _figure("spin_over_fused_paced_p99_ratio", spin_p99 / p99["paced"])
+
+
+def spin_tick_paced(ticks: int) -> float:
+    """``spin_tick`` paced: sleep to the margin before each deadline, spin and tick inside numba; its p99."""
+    from hw_drivers.sim_daq import SimulatedDaq
+    from protocol.rig import RigConfig
+    from rt_loop import kernel
+    from rt_loop.fused import fused_arguments
+    from rt_loop.spin_tick import T_DONE, T_WAKE, new_times, spin_tick, warm_up_spin_tick
+
+    volts = np.zeros(16)
+    daq = SimulatedDaq(RigConfig.model_validate({}), seed=1)
+    daq.start()
+    arguments = fused_arguments(daq, volts)
+    assert arguments is not None
+    warm_up_spin_tick(arguments)
+    law = compile_law(law_a())
+    state = kernel.new_state()
+    u = np.zeros(4, dtype=np.uint8)
+    out = new_times()
+    spin: Any = spin_tick
+    compute = np.empty(ticks)
+    t0 = time.perf_counter_ns() + PERIOD_NS
+    for k in range(ticks):
+        deadline = t0 + k * PERIOD_NS
+        remaining = deadline - MARGIN_NS - time.perf_counter_ns()
+        if remaining > 0:
+            time.sleep(remaining * 1e-9)
+        spin(*arguments, law.law_i, law.law_f, state.f, state.i, k, True, u, deadline, out)
+        compute[k] = (out[T_DONE] - out[T_WAKE]) / 1000
+    p99 = float(np.percentile(compute[100:], 99))
+    _figure("spin_tick_paced_p50_us", float(np.percentile(compute[100:], 50)))
+    _figure("spin_tick_paced_p99_us", p99)
+    return p99
 
 
 def handling_in_process(repeats: int = 2000) -> None:
