@@ -29,10 +29,12 @@ import structlog
 import zmq
 from pydantic import BaseModel
 
-from protocol.messages import Ack, HeartbeatReply, Hello, Request
+from protocol import codec
+from protocol.law import LawSpec
+from protocol.messages import Accepted, Ack, Evaluate, HeartbeatReply, Hello, Request
 from protocol.rig import RigConfig
 from rt_loop.config import LoopConfig
-from rt_loop.jobs import Job, job_to_frame
+from rt_loop.jobs import Job, evaluate_job, job_to_frame
 from rt_loop.link import Link, LinkClosedError, link_pair
 from rt_loop.realtime import RealtimeReport
 from rt_loop.requests import RequestHandlers
@@ -45,6 +47,9 @@ log = structlog.get_logger("rt_loop.companion")
 
 _PR_SET_PDEATHSIG = 1
 _POLL_MS = 20
+_WARM_PAYLOAD_MAX_BYTES = 1 << 16
+_WARM_LAW = LawSpec(instructions=[(0, 1, 0, 3), (3, 4, 2, 3)], constants=[0.5], inputs=["s'1", "s'2", "h7"])
+"""What the idle companion keeps warm before the first real ``evaluate``: (s'1 + s'2) * 0.5."""
 READY_TIMEOUT_S = 30.0
 
 
@@ -96,6 +101,10 @@ class Companion(RequestHandlers):
         self._sent_jobs: deque[tuple[int, MirrorJob]] = deque()
         self._seq = 0
         self._payload = b""
+        self._warm_payload = codec.encode(
+            Evaluate(id=0, eval_id="keep-warm", law=_WARM_LAW, window_s=config.window_s)
+        )
+        self._last_handled_ns = 0
         self._log_queue: list[dict[str, Any]] = []
         self._resend: deque[str] = deque()
         self._local_holder: bytes | None = None
@@ -123,7 +132,11 @@ class Companion(RequestHandlers):
     def handle_payload(self, identity: bytes, payload: bytes) -> str:
         """Keep the raw bytes (forwarded requests travel as they came), then decode and act."""
         self._payload = payload
-        return super().handle_payload(identity, payload)
+        kind = super().handle_payload(identity, payload)
+        if kind == "evaluate" and len(payload) <= _WARM_PAYLOAD_MAX_BYTES:
+            self._warm_payload = payload
+        self._last_handled_ns = time.perf_counter_ns()
+        return kind
 
     def _on_hello(self, identity: bytes, request: Hello) -> None:
         assert self.server is not None
@@ -246,8 +259,14 @@ class Companion(RequestHandlers):
         poller.register(server.socket, zmq.POLLIN)
         poller.register(self.to_loop.fd, zmq.POLLIN)
         try:
+            warm_every_ns = int(self.config.companion_keep_warm_ms * 1e6)
+            poll_ms = _POLL_MS if warm_every_ns == 0 else max(1, min(_POLL_MS, warm_every_ns // 1_000_000))
             while True:
-                poller.poll(_POLL_MS)
+                if not poller.poll(poll_ms) and warm_every_ns:
+                    now = time.perf_counter_ns()
+                    if now - self._last_handled_ns >= warm_every_ns:
+                        self._keep_warm()
+                        self._last_handled_ns = now
                 self._drain_link()
                 while server.readable():
                     self._service_one(server)
@@ -256,6 +275,23 @@ class Companion(RequestHandlers):
                 self.to_loop.flush()
         except LinkClosedError:
             self._drain_sends()
+
+    def _keep_warm(self) -> None:
+        """Run the evaluate path (decode, validate, compile, encode a reply) on the last law; send nothing.
+
+        A request arrives every few hundred milliseconds; in between, the caches and branch
+        predictors forget the path and the next request runs several times slower. Repeating it
+        on the last evaluate received (or a small built-in law) keeps it warm.
+        """
+        request = codec.decode_request(
+            self._warm_payload,
+            max_bytes=self.config.max_message_bytes,
+            max_instructions=self.config.max_instructions,
+        )
+        if isinstance(request, Evaluate):
+            job = evaluate_job(request, self.config, self.rate_hz)
+            codec.encode(Accepted(id=request.id, eval_id=job.eval_id, queue_position=0))
+            job_to_frame(job)
 
     def _drain_link(self) -> None:
         while True:

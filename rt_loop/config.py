@@ -107,6 +107,12 @@ class LoopConfig(BaseModel):
         default=True,
         description="serve the socket from a forked companion process (decode, validate, compile, lease)",
     )
+    companion_keep_warm_ms: float = Field(
+        default=5.0,
+        ge=0,
+        le=10_000,
+        description="idle companion re-runs the evaluate path this often (0: never) so requests run warm",
+    )
     fused_sim: bool = Field(
         default=True, description="plant step and kernel as one numba call (simulated DAQ)"
     )
