@@ -154,7 +154,28 @@ def handling_in_process(repeats: int = 2000) -> None:
     _figure("decode_validate_compile_p99_us", float(np.percentile(times, 99)))
 
 
-def loop(seconds: float, cpu: int | None, workdir: Path, settings: list[str] | None = None) -> None:
+def _client_realtime(priority: int) -> bool:
+    """SCHED_FIFO for this client (its ZeroMQ threads inherit it), so the busy process does not delay it.
+
+    The round trip is meant to measure the loop; a client under the ordinary scheduler on the
+    loaded CPU waits up to a scheduler slice (milliseconds) for each wake-up. 0: stay as is.
+    """
+    if priority <= 0:
+        return False
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError):
+        return False
+    return True
+
+
+def loop(
+    seconds: float,
+    cpu: int | None,
+    workdir: Path,
+    settings: list[str] | None = None,
+    client_priority: int = 50,
+) -> None:
     """The paced loop with the simulated plant and law (a), kept busy for ``seconds``."""
     ready = workdir / "ready"
     command = [
@@ -194,6 +215,7 @@ def loop(seconds: float, cpu: int | None, workdir: Path, settings: list[str] | N
             if process.poll() is not None:
                 raise SystemExit(f"loop exited {process.returncode}: {(workdir / 'loop.log').read_text()}")
             time.sleep(0.05)
+        client_fifo = _client_realtime(client_priority)
         with LoopClient("bench", timeout_s=30) as client:
             client.connect(ready.read_text().strip())
             client.hello()
@@ -251,6 +273,7 @@ def loop(seconds: float, cpu: int | None, workdir: Path, settings: list[str] | N
     _figure("handle_any_max_us", status.handle_max_us)
     _figure("messages_handled", status.messages_handled)
     _figure("sched_fifo", int(status.realtime_granted))
+    _figure("client_sched_fifo", int(client_fifo))
 
 
 def main() -> None:
@@ -259,6 +282,12 @@ def main() -> None:
     parser.add_argument("--cpu", type=int, default=None, help="CPU of the loop (default: the last)")
     parser.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="a LoopConfig key for the loop phase"
+    )
+    parser.add_argument(
+        "--client-priority",
+        type=int,
+        default=50,
+        help="SCHED_FIFO priority of the benchmark's client (0: ordinary scheduling)",
     )
     args = parser.parse_args()
     cpu = args.cpu if args.cpu is not None else default_cpu()
@@ -269,7 +298,7 @@ def main() -> None:
         _figure("load_process", int(load is not None))
         floor(args.seconds, cpu)
         with tempfile.TemporaryDirectory(prefix="lgpc-bench-loop-") as workdir:
-            loop(args.seconds, cpu, Path(workdir), args.set)
+            loop(args.seconds, cpu, Path(workdir), args.set, args.client_priority)
     finally:
         if load is not None:
             load.kill()

@@ -62,7 +62,7 @@ def test___loop_unit___notify_watchdog_realtime_limits_and_valves_off_after_stop
     assert service["LimitMEMLOCK"] == ["infinity"]
     assert int(service["LimitRTPRIO"][0]) >= 80
     assert service["TimerSlackNSec"] == ["1"]
-    assert service["CPUAffinity"] == ["1"]
+    assert service["CPUAffinity"] == ["0 1"]
     assert "CPUSchedulingPolicy" not in service
     (start,) = service["ExecStart"]
     assert start.split() == [
@@ -84,7 +84,8 @@ def test___loop_example___validates_and_agrees_with_the_unit() -> None:
     service = _unit("lgpc-loop.service")["Service"]
     assert config.daq == "nidaqmx"
     assert str(config.rig_file) == RIG_PATH
-    assert config.cpu == int(service["CPUAffinity"][0])
+    unit_cpus = [int(c) for c in service["CPUAffinity"][0].split()]
+    assert config.cpu in unit_cpus and len(unit_cpus) >= 2, "the companion needs a CPU beside the loop's"
     assert config.rt_priority <= int(service["LimitRTPRIO"][0])
     assert config.shutdown_timeout_s < _seconds(service["TimeoutStopSec"][0])
     state = Path("/var/lib") / service["StateDirectory"][0]
