@@ -1,8 +1,10 @@
 """Kernel benchmark: ns per tick (block inside numba, and one call per tick from Python),
-law compile time, allocations per tick. Run: python bench/kernel.py"""
+law compile time, decode + validate + compile of an evaluate message, allocations per tick.
+Run: python bench/kernel.py"""
 
 from __future__ import annotations
 
+import gc
 import os
 import sys
 import time
@@ -18,7 +20,9 @@ import numba
 import numpy as np
 
 from bench._laws import law_a, law_b, law_c
+from protocol import codec
 from protocol.law import LawSpec
+from protocol.messages import Evaluate
 from rt_loop.compile import compile_law
 from rt_loop.kernel import new_state, run_block, tick, warm_up
 
@@ -74,6 +78,36 @@ def compile_us(spec: LawSpec) -> float:
     return float(np.median(samples))
 
 
+def _decode_and_compile(data: bytes) -> None:
+    """What the loop does with an ``evaluate`` payload before queueing it (the loop's default limit)."""
+    request = codec.decode_request(data, max_instructions=256)
+    assert isinstance(request, Evaluate) and request.law is not None
+    compile_law(request.law)
+
+
+def decode_compile_us(spec: LawSpec, n: int = 5000) -> tuple[float, float]:
+    """p50 and p99 of ``decode_request`` of an encoded evaluate of ``spec`` plus ``compile_law``.
+
+    Measured as the loop handles messages: garbage collector frozen and disabled.
+    """
+    data = codec.encode(Evaluate(id=1, eval_id="bench", law=spec, settle_s=0.5, window_s=10.0))
+    samples = np.empty(n)
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    try:
+        for _ in range(500):
+            _decode_and_compile(data)
+        for k in range(n):
+            t0 = time.perf_counter_ns()
+            _decode_and_compile(data)
+            samples[k] = (time.perf_counter_ns() - t0) / 1000.0
+    finally:
+        gc.enable()
+        gc.unfreeze()
+    return float(np.percentile(samples, 50)), float(np.percentile(samples, 99))
+
+
 @numba.njit(cache=False)
 def _driver(law_i, law_f, f, i, volts, n, u):  # type: ignore[no-untyped-def,unused-ignore]
     for k in range(n):
@@ -110,6 +144,9 @@ def main() -> None:
     print(f"kernel_block_ns_per_tick: {figures['a'][0]:.0f}")
     print(f"kernel_call_ns_per_tick: {figures['a'][1]:.0f}")
     print(f"law_compile_us: {figures['a'][2]:.1f}")
+    p50, p99 = decode_compile_us(laws["a"])
+    print(f"decode_validate_compile_p50_us: {p50:.1f}")
+    print(f"decode_validate_compile_p99_us: {p99:.1f}")
     print(f"allocations_per_tick: {allocations_per_tick(laws['a']):.6f}")
     print(f"kernel_block_ns_per_tick_empty_law: {bare:.0f}")
     print(f"kernel_block_ns_per_tick_siso_morlet: {figures['b'][0]:.0f}")

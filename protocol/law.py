@@ -8,14 +8,14 @@ index into ``operators``). See ARCHITECTURE.md, "One meaning for a law, everywhe
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 from collections.abc import Mapping, Sequence
 from functools import cached_property, lru_cache
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
+from protocol.constants import HARMONIC_FREQUENCIES_HZ, MORLET_CENTRE_FREQUENCIES_HZ, N_SENSORS
 from protocol.inputs import INPUT_SYNTAX_HELP, InputKind, parse_input
 
 OPERATOR_NAMES: tuple[str, ...] = ("+", "-", "*", "/", "sin", "cos", "tanh", "log10")
@@ -32,6 +32,17 @@ OPERATOR_ARITY: dict[str, int] = {
     "log10": 1,
 }
 OPCODE: dict[str, int] = {name: code for code, name in enumerate(OPERATOR_NAMES)}
+_KNOWN_OPERATORS: frozenset[str] = frozenset(OPERATOR_NAMES)
+_CANONICAL_INPUTS: frozenset[str] = frozenset(
+    [f"{kind}{s}" for kind in ("s'", "sbar", "s") for s in range(1, N_SENSORS + 1)]
+    + [
+        f"shat{s}_{k}"
+        for s in range(1, N_SENSORS + 1)
+        for k in range(1, len(MORLET_CENTRE_FREQUENCIES_HZ) + 1)
+    ]
+    + [f"h{j}" for j in range(1, len(HARMONIC_FREQUENCIES_HZ) + 1)]
+)
+"""Every canonical input spelling: the validators' fast path (other spellings take the parser)."""
 
 DEFAULT_MAX_INSTRUCTIONS: int = 256
 """Upper bound used when the validating context names none (the loop sets its own)."""
@@ -97,12 +108,16 @@ class LawSpec(BaseModel):
     @field_validator("operators")
     @classmethod
     def _known_operators(cls, value: list[str]) -> list[str]:
-        check_operator_names(value)
+        if not value or not _KNOWN_OPERATORS.issuperset(value):
+            check_operator_names(value)
         return value
 
     @field_validator("constants")
     @classmethod
     def _finite_constants(cls, value: list[float]) -> list[float]:
+        total = sum(value)
+        if total - total == 0.0:  # a NaN or infinity anywhere makes the sum non-finite
+            return value
         for position, c in enumerate(value):
             if not math.isfinite(c):
                 raise ValueError(
@@ -113,7 +128,8 @@ class LawSpec(BaseModel):
     @field_validator("inputs")
     @classmethod
     def _known_inputs(cls, value: list[str]) -> list[str]:
-        check_input_names(value)
+        if not _CANONICAL_INPUTS.issuperset(value):
+            check_input_names(value)
         return value
 
     @field_validator("instructions")
@@ -187,30 +203,21 @@ class LawSpec(BaseModel):
     def effective_rows(self, outputs: Sequence[int] | None = None) -> list[int]:
         """Indices of instructions that affect the given outputs (0-based; default all)."""
         if outputs is None:
-            return list(self._analysis[0])
-        return _effective_rows(self, outputs)
+            return list(self._analysis.rows)
+        return _liveness(self, outputs).rows
+
+    def effective_instructions(self) -> list[tuple[int, int, int, int]]:
+        """The instructions that affect some output, in program order (``effective_rows`` of them)."""
+        return list(self._analysis.code)
 
     @cached_property
-    def _analysis(self) -> tuple[tuple[int, ...], frozenset[int]]:
-        """(effective rows for all outputs, input registers read), computed once per law."""
-        rows = _effective_rows(self, range(self.n_outputs))
-        written: set[int] = set()
-        read: set[int] = set()
-        arity = self._arity
-        n_inputs = len(self.inputs)
-        instructions = self.instructions
-        for row in rows:
-            op1, op2, op, dest = instructions[row]
-            if op1 < n_inputs and op1 not in written:
-                read.add(op1)
-            if arity[op] == 2 and op2 < n_inputs and op2 not in written:
-                read.add(op2)
-            written.add(dest)
-        return tuple(rows), frozenset(read)
+    def _analysis(self) -> _Analysis:
+        """Effective rows and code for all outputs and the input registers read, once per law."""
+        return _liveness(self, range(self.n_outputs))
 
     @cached_property
     def _arity(self) -> tuple[int, ...]:
-        return tuple(OPERATOR_ARITY[name] for name in self.operators)
+        return _operator_arity(tuple(self.operators))
 
     def effective(self) -> LawSpec:
         """The same law with non-effective instructions removed (commands unchanged)."""
@@ -221,22 +228,47 @@ class LawSpec(BaseModel):
 
     def canonical_program(self) -> list[tuple[int, int, str, int]]:
         """Effective instructions with operator names and the unused operand set to -1."""
-        program: list[tuple[int, int, str, int]] = []
-        for row in self._analysis[0]:
-            op1, op2, op, dest = self.instructions[row]
-            program.append((op1, op2 if self._arity[op] == 2 else -1, self.operators[op], dest))
-        return program
+        arity = self._arity
+        names = self.operators
+        return [
+            (op1, op2 if arity[op] == 2 else -1, names[op], dest)
+            for op1, op2, op, dest in self._analysis.code
+        ]
 
     def content_hash(self) -> str:
         """Stable hash: effective code, constants' exact bits, inputs, outputs."""
-        payload: dict[str, Any] = {
-            "program": self.canonical_program(),
-            "constants": [float(c).hex() for c in self.constants],
-            "inputs": [_canonical_input(name) for name in self.inputs],
-            "n_outputs": self.n_outputs,
-        }
-        text = json.dumps(payload, separators=(",", ":"), sort_keys=True)
-        return hashlib.sha256(text.encode()).hexdigest()[:32]
+        return self._content_hash
+
+    @cached_property
+    def _content_hash(self) -> str:
+        return hashlib.sha256(self.canonical_text().encode()).hexdigest()[:32]
+
+    def canonical_text(self) -> str:
+        """The hashed text: ``json.dumps`` of {program, constants, inputs, n_outputs}, sorted, compact.
+
+        Written out directly, byte for byte what ``json.dumps(..., separators=(",", ":"),
+        sort_keys=True)`` gives: every string in it (operator names, canonical input names,
+        ``float.hex`` of finite constants) is plain ASCII without quotes or backslashes.
+        """
+        number = _NUMBER_TEXT
+        arity = self._arity
+        middle = _operator_text(tuple(self.operators))
+        rows: list[str] = []
+        for op1, op2, op, dest in self._analysis.code:
+            if arity[op] == 2:
+                rows.append(f"[{number[op1]},{number[op2]}{middle[op]}{number[dest]}]")
+            else:
+                rows.append(f"[{number[op1]}{middle[op]}{number[dest]}]")
+        program = ",".join(rows)
+        if 0.0 in self.constants:  # -0.0 == 0.0: a cache keyed by value would mix them up
+            constants = _constants_text_uncached(self.constants)
+        else:
+            constants = _constants_text(tuple(self.constants))
+        inputs = _inputs_text(tuple(self.inputs))
+        return (
+            f'{{"constants":[{constants}],"inputs":[{inputs}],'
+            f'"n_outputs":{self.n_outputs},"program":[{program}]}}'
+        )
 
     def reads_only_harmonics(self) -> bool:
         """True when the effective law reads no sensor (a purely open-loop forcing)."""
@@ -245,30 +277,74 @@ class LawSpec(BaseModel):
 
     def registers_read(self) -> set[int]:
         """Input registers whose initial (signal) value the effective law reads."""
-        return set(self._analysis[1])
+        return set(self._analysis.read)
 
     def inputs_read(self) -> list[str]:
         """Names of the inputs the effective law reads, in register order."""
         return [self.inputs[r] for r in sorted(self.registers_read())]
 
 
-def _effective_rows(law: LawSpec, outputs: Sequence[int]) -> list[int]:
-    """Backward liveness over the program, starting from the wanted output registers."""
-    needed = {len(law.inputs) + e for e in outputs}
+class _Analysis(NamedTuple):
+    rows: list[int]
+    code: list[tuple[int, int, int, int]]
+    read: frozenset[int]
+
+
+def _liveness(law: LawSpec, outputs: Sequence[int]) -> _Analysis:
+    """Backward liveness over the program, starting from the wanted output registers.
+
+    The registers still needed before the first instruction are exactly those some
+    effective instruction reads before any instruction writes them: the inputs read.
+    """
+    n_inputs = len(law.inputs)
+    needed = {n_inputs + e for e in outputs}
     arity = law._arity
     instructions = law.instructions
-    effective: list[int] = []
+    rows: list[int] = []
+    code: list[tuple[int, int, int, int]] = []
     for row in range(len(instructions) - 1, -1, -1):
-        op1, op2, op, dest = instructions[row]
-        if dest not in needed:
-            continue
-        effective.append(row)
-        needed.discard(dest)
-        needed.add(op1)
-        if arity[op] == 2:
-            needed.add(op2)
-    effective.reverse()
-    return effective
+        instruction = instructions[row]
+        if instruction[3] in needed:
+            op1, op2, op, dest = instruction
+            rows.append(row)
+            code.append(instruction)
+            needed.remove(dest)
+            needed.add(op1)
+            if arity[op] == 2:
+                needed.add(op2)
+    rows.reverse()
+    code.reverse()
+    return _Analysis(rows, code, frozenset([r for r in needed if r < n_inputs]))
+
+
+_NUMBER_TEXT: tuple[str, ...] = tuple(str(r) for r in range(1024))
+"""Decimal text of every register index a valid law can hold (at most 256 + 4 + 256)."""
+
+
+@lru_cache(maxsize=256)
+def _operator_arity(operators: tuple[str, ...]) -> tuple[int, ...]:
+    return tuple([OPERATOR_ARITY[name] for name in operators])
+
+
+@lru_cache(maxsize=256)
+def _operator_text(operators: tuple[str, ...]) -> tuple[str, ...]:
+    """What follows operand 1 (unary) or operand 2 (binary) in a hashed instruction, by index."""
+    return tuple([f',"{name}",' if OPERATOR_ARITY[name] == 2 else f',-1,"{name}",' for name in operators])
+
+
+def _constants_text_uncached(constants: Sequence[float]) -> str:
+    return ",".join([f'"{float(c).hex()}"' for c in constants])
+
+
+@lru_cache(maxsize=256)
+def _constants_text(constants: tuple[float, ...]) -> str:
+    """The constants' part of the hashed text (keyed by value: only for tuples without zeros)."""
+    return _constants_text_uncached(constants)
+
+
+@lru_cache(maxsize=256)
+def _inputs_text(inputs: tuple[str, ...]) -> str:
+    return ",".join([f'"{_canonical_input(name)}"' for name in inputs])
 
 
 @lru_cache(maxsize=4096)

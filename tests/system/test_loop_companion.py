@@ -14,7 +14,7 @@ import pytest
 import zmq
 
 from protocol import codec
-from protocol.messages import Baseline, Evaluate, Hello
+from protocol.messages import Baseline, Evaluate, Hello, ResultMessage
 from rt_loop.client import LoopClient
 from tests.system.loop_process import PERIODIC, LoopProcess, loop_process
 
@@ -36,9 +36,12 @@ def _alive(pid: int) -> bool:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
-    # a zombie (exited, not yet reaped by the loop) is not alive either
-    with open(f"/proc/{pid}/stat") as stat:
-        return stat.read().split(") ")[-1][0] != "Z"
+    # a zombie (exited, not yet reaped) is not alive either; reaped meanwhile: gone
+    try:
+        with open(f"/proc/{pid}/stat") as stat:
+            return stat.read().split(") ")[-1][0] != "Z"
+    except FileNotFoundError:
+        return False
 
 
 def _wait(predicate: Any, timeout_s: float, what: str) -> None:
@@ -61,7 +64,7 @@ def test___lease_lapse_at_the_companion___running_result_kept_queue_dropped(tmp_
             silent.send(codec.encode(Baseline(id=2, eval_id="b", window_s=0.5, settle_s=0.0)))
             silent.send(codec.encode(Evaluate(id=3, eval_id="e1", law=PERIODIC, window_s=4.0, settle_s=0.0)))
             silent.send(codec.encode(Evaluate(id=4, eval_id="e2", law=PERIODIC, window_s=2.0, settle_s=0.0)))
-            replies = []
+            replies: list[str] = []
             while len(replies) < 4:
                 assert silent.poll(10_000), f"replies so far: {replies}"
                 replies.append(codec.decode_reply(silent.recv()).type)
@@ -75,7 +78,7 @@ def test___lease_lapse_at_the_companion___running_result_kept_queue_dropped(tmp_
             _wait(lambda: client.status().lease_holder is None, 5, "the silent client's lease lapsed")
             welcome = client.hello()
             assert welcome.queued == [], "the lapsed client's queued e2 must be dropped"
-            got = {}
+            got: dict[str, ResultMessage] = {}
             while set(got) != {"b", "e1"}:
                 message = client.poll_result(20)
                 assert message is not None, f"results so far: {sorted(got)}"
@@ -117,7 +120,14 @@ def test___loop_killed___companion_follows_and_frees_the_port(tmp_path: Path) ->
     context = zmq.Context()
     socket = context.socket(zmq.ROUTER)
     try:
-        socket.bind(f"tcp://127.0.0.1:{port}")
+        deadline = time.monotonic() + 5.0
+        while True:  # the main thread shows as a zombie before the last thread has closed the files
+            try:
+                socket.bind(f"tcp://127.0.0.1:{port}")
+                break
+            except zmq.ZMQError:
+                assert time.monotonic() < deadline, f"port {port} still taken 5 s after the loop died"
+                time.sleep(0.05)
     finally:
         socket.close(linger=0)
         context.term()
