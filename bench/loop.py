@@ -265,12 +265,15 @@ def loop(
     _figure("accept_rtt_p50_ms", float(np.percentile(rtt_ms, 50)))
     _figure("accept_rtt_ms", float(np.percentile(rtt_ms, 99)))
     _figure("accept_rtt_max_ms", max(rtt_ms))
-    _figure("handle_message_p99_us", status.handle_p99_us_by_type.get("evaluate", 0.0))
+    # the loop thread's own handling (with a companion: of its frames), what must fit a tick's slack
+    _figure("handle_message_p99_us", status.handle_p99_us)
+    _figure("handle_message_max_us", status.handle_max_us)
+    # decode + validate + compile + admit + reply of an evaluate, where it runs (companion or loop)
+    _figure("evaluate_handling_p99_us", status.handle_p99_us_by_type.get("evaluate", 0.0))
     _figure("handle_evaluate_count", status.handle_count_by_type.get("evaluate", 0))
     for kind, value in sorted(status.handle_p99_us_by_type.items()):
         _figure(f"handle_{kind}_p50_us", status.handle_p50_us_by_type[kind])
         _figure(f"handle_{kind}_p99_us", value)
-    _figure("handle_any_max_us", status.handle_max_us)
     _figure("messages_handled", status.messages_handled)
     _figure("sched_fifo", int(status.realtime_granted))
     _figure("client_sched_fifo", int(client_fifo))

@@ -3,8 +3,8 @@
 Forked by the loop before its real-time setup, it answers every client at Python's normal
 speed on the other CPU, so nothing of the protocol runs in the loop's tick thread: an
 ``evaluate`` is decoded, validated, compiled, admitted and answered ``accepted`` here, and
-the loop receives the packed job over the link (``rt_loop.link``). ``status``, ``abort``,
-``reset`` and ``ack`` are forwarded to the loop, which answers them itself. The loop
+the loop receives the packed job over the link (``rt_loop.link``). ``ack`` deletes the spool
+file here; ``status``, ``abort`` and ``reset`` are forwarded to the loop, which answers them. The loop
 publishes its state (queue, baseline, FAULT, ...) after every change; admission reads that
 mirror plus the jobs sent since, so a job accepted here always has room in the loop's
 queue. Results are spooled by the loop; this process sends them, re-sends them until
@@ -30,11 +30,12 @@ import zmq
 from pydantic import BaseModel
 
 from protocol import codec
+from protocol.errors import ProtocolError
 from protocol.law import LawSpec
 from protocol.messages import Accepted, Ack, Evaluate, HeartbeatReply, Hello, Request
 from protocol.rig import RigConfig
 from rt_loop.config import LoopConfig
-from rt_loop.jobs import Job, evaluate_job, job_to_frame
+from rt_loop.jobs import Job, JobRejectedError, evaluate_job, job_to_frame
 from rt_loop.link import Link, LinkClosedError, link_pair
 from rt_loop.realtime import RealtimeReport
 from rt_loop.requests import RequestHandlers
@@ -101,9 +102,10 @@ class Companion(RequestHandlers):
         self._sent_jobs: deque[tuple[int, MirrorJob]] = deque()
         self._seq = 0
         self._payload = b""
-        self._warm_payload = codec.encode(
+        self._builtin_warm_payload = codec.encode(
             Evaluate(id=0, eval_id="keep-warm", law=_WARM_LAW, window_s=config.window_s)
         )
+        self._warm_payload = self._builtin_warm_payload
         self._last_handled_ns = 0
         self._log_queue: list[dict[str, Any]] = []
         self._resend: deque[str] = deque()
@@ -124,7 +126,7 @@ class Companion(RequestHandlers):
             "status": self._forward,
             "abort": self._forward_holder,
             "reset": self._forward_holder,
-            "ack": self._forward_ack,
+            "ack": self._on_ack,
         }
 
     # ------------------------------------------------------------------ requests
@@ -179,11 +181,12 @@ class Companion(RequestHandlers):
         if self._lease_gate(identity, request.id):
             self.to_loop.send("forward", identity=identity, payload=self._payload, front_stats={})
 
-    def _forward_ack(self, identity: bytes, request: Ack) -> None:
-        """Stop re-sending the result here; the loop deletes its spool file and answers."""
-        if self._lease_gate(identity, request.id):
-            self.spool.forget(request.result_id)
-            self.to_loop.send("forward", identity=identity, payload=self._payload, front_stats={})
+    def _on_ack(self, identity: bytes, request: Ack) -> None:
+        """Delete the spool file and answer here (an unlink is too slow for a tick's slack); tell the loop."""
+        pending = request.result_id in self.spool
+        super()._on_ack(identity, request)
+        if pending and request.result_id not in self.spool:
+            self.to_loop.send("acked", result_id=request.result_id)
 
     # ------------------------------------------------------------------ the loop's frames
 
@@ -283,15 +286,18 @@ class Companion(RequestHandlers):
         predictors forget the path and the next request runs several times slower. Repeating it
         on the last evaluate received (or a small built-in law) keeps it warm.
         """
-        request = codec.decode_request(
-            self._warm_payload,
-            max_bytes=self.config.max_message_bytes,
-            max_instructions=self.config.max_instructions,
-        )
-        if isinstance(request, Evaluate):
-            job = evaluate_job(request, self.config, self.rate_hz)
-            codec.encode(Accepted(id=request.id, eval_id=job.eval_id, queue_position=0))
-            job_to_frame(job)
+        try:
+            request = codec.decode_request(
+                self._warm_payload,
+                max_bytes=self.config.max_message_bytes,
+                max_instructions=self.config.max_instructions,
+            )
+            if isinstance(request, Evaluate):
+                job = evaluate_job(request, self.config, self.rate_hz)
+                codec.encode(Accepted(id=request.id, eval_id=job.eval_id, queue_position=0))
+                job_to_frame(job)
+        except (ProtocolError, JobRejectedError):
+            self._warm_payload = self._builtin_warm_payload
 
     def _drain_link(self) -> None:
         while True:

@@ -867,6 +867,9 @@ class LoopDaemon(RequestHandlers):
             if frame["front_stats"]:
                 self._front_stats = frame["front_stats"]
             return self.handle_payload(frame["identity"], frame["payload"])
+        if kind == "acked":
+            self.spool.forget(frame["result_id"])
+            return "acked"
         if kind == "lease":
             client_id = frame["client_id"]
             if client_id is None:

@@ -13,11 +13,13 @@ import zmq
 
 from protocol import codec
 from protocol.errors import ErrorCode
+from protocol.law import LawSpec
 from protocol.messages import (
     Accepted,
     Baseline,
     Evaluate,
     HeartbeatReply,
+    HeartbeatRequest,
     Hello,
     Rejected,
     Reply,
@@ -153,5 +155,20 @@ def test___keep_warm___sends_nothing_to_anyone(tmp_path: Path) -> None:
         time.sleep(0.3)
         assert h.loop.receive() is None, "keep-warm must not reach the loop"
         assert not h.client.poll(0) or codec.decode_reply(h.client.recv()).type == "heartbeat"
+    finally:
+        h.close()
+
+
+def test___a_rejected_law___does_not_break_keep_warm(tmp_path: Path) -> None:
+    h = Harness(tmp_path, companion_keep_warm_ms=1.0)
+    try:
+        h.ask(Hello(id=1, client_id="c"))
+        reads_tap_14 = LawSpec(instructions=[(0, 0, 6, 1)], inputs=["s'14"])
+        rejected = h.ask(Evaluate(id=2, eval_id="x", law=reads_tap_14))
+        assert isinstance(rejected, Rejected) and rejected.code is ErrorCode.INPUT_UNAVAILABLE
+        time.sleep(0.2)
+        assert h.thread.is_alive(), "keep-warm on the rejected law must not stop the companion"
+        assert h.companion._warm_payload == h.companion._builtin_warm_payload
+        assert isinstance(h.ask(HeartbeatRequest(id=3)), HeartbeatReply)
     finally:
         h.close()
