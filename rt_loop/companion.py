@@ -32,7 +32,7 @@ from pydantic import BaseModel
 from protocol import codec
 from protocol.errors import ProtocolError
 from protocol.law import LawSpec
-from protocol.messages import Accepted, Ack, Evaluate, HeartbeatReply, Hello, Request
+from protocol.messages import Accepted, Ack, Evaluate, Hello, Request
 from protocol.rig import RigConfig
 from rt_loop.config import LoopConfig
 from rt_loop.jobs import Job, JobRejectedError, evaluate_job, job_to_frame
@@ -316,13 +316,7 @@ class Companion(RequestHandlers):
         server = self.server
         assert server is not None
         config = self.config
-        lease = server.lease
-        if lease is not None and lease.lapsed(now_ns, config.lease_timeout_s):
-            self._lease_lapsed(f"no message for {config.lease_timeout_s} s")
-            lease = None
-        if lease is not None and now_ns >= self._next_heartbeat_ns:
-            self._next_heartbeat_ns = now_ns + int(config.heartbeat_interval_s * 1e9)
-            server.send(lease.identity, HeartbeatReply(state=self.state.value, unacked=len(self.spool)))
+        lease = self._serve_lease(server, now_ns)
         if lease is not None:
             if not self._resend and now_ns >= self._next_resend_ns:
                 self._resend.extend(self.spool.ids())

@@ -31,7 +31,6 @@ from protocol import codec
 from protocol.constants import GUARD_MIN_TICKS, N_SENSORS
 from protocol.errors import ErrorCode, ProtocolError
 from protocol.messages import (
-    HeartbeatReply,
     Rejected,
     ResultMessage,
 )
@@ -794,13 +793,7 @@ class LoopDaemon(RequestHandlers):
             if link.peer_gone and not link.readable() and not self.companion_lost:
                 self._companion_gone()
         if server is not None:
-            lease = server.lease
-            if lease is not None and lease.lapsed(now_ns, config.lease_timeout_s):
-                self._lease_lapsed(f"no message for {config.lease_timeout_s} s")
-                lease = None
-            if lease is not None and now_ns >= self._next_heartbeat_ns:
-                self._next_heartbeat_ns = now_ns + int(config.heartbeat_interval_s * 1e9)
-                server.send(lease.identity, HeartbeatReply(state=self.state.value, unacked=len(self.spool)))
+            self._serve_lease(server, now_ns)
         if self.finished is not None:
             if not self.line_view.any():
                 start = time.perf_counter_ns()
@@ -850,12 +843,7 @@ class LoopDaemon(RequestHandlers):
         if frame is None:
             return
         kind = self._apply_frame(frame)
-        elapsed = time.perf_counter_ns() - start
-        self.handle_ns.record(elapsed)
-        by_type = self.handle_ns_by_type.get(kind)
-        if by_type is None:
-            by_type = self.handle_ns_by_type[kind] = Histogram()
-        by_type.record(elapsed)
+        self._record_handling(kind, time.perf_counter_ns() - start)
 
     def _apply_frame(self, frame: dict[str, Any]) -> str:
         """Act on one frame from the companion; returns what it was (for the handling histograms)."""

@@ -43,7 +43,7 @@ from protocol.messages import (
 from protocol.version import SOFTWARE_VERSION
 from rt_loop.jobs import Job, JobRejectedError, baseline_job, evaluate_job, max_replay_ticks
 from rt_loop.link import Link
-from rt_loop.server import LoopServer
+from rt_loop.server import Lease, LoopServer
 from rt_loop.states import LoopState
 from rt_loop.timing import Histogram, timing_stats
 
@@ -106,6 +106,7 @@ class RequestHandlers:
         _started_ns: int
         _chores_due: bool
         _mirror_dirty: bool
+        _next_heartbeat_ns: int
         _lease_client: str | None
         _front_stats: dict[str, list[float]]
 
@@ -131,12 +132,27 @@ class RequestHandlers:
         received = server.receive()
         if received is not None:
             kind = self.handle_payload(*received)
-            elapsed = time.perf_counter_ns() - start
-            self.handle_ns.record(elapsed)
-            by_type = self.handle_ns_by_type.get(kind)
-            if by_type is None:
-                by_type = self.handle_ns_by_type[kind] = Histogram()
-            by_type.record(elapsed)
+            self._record_handling(kind, time.perf_counter_ns() - start)
+
+    def _record_handling(self, kind: str, elapsed_ns: int) -> None:
+        """Add one handled message to the overall and the per-type histograms."""
+        self.handle_ns.record(elapsed_ns)
+        by_type = self.handle_ns_by_type.get(kind)
+        if by_type is None:
+            by_type = self.handle_ns_by_type[kind] = Histogram()
+        by_type.record(elapsed_ns)
+
+    def _serve_lease(self, server: LoopServer, now_ns: int) -> Lease | None:
+        """Let a silent holder's lease lapse, send the holder its heartbeat; the lease still held."""
+        config = self.config
+        lease = server.lease
+        if lease is not None and lease.lapsed(now_ns, config.lease_timeout_s):
+            self._lease_lapsed(f"no message for {config.lease_timeout_s} s")
+            return None
+        if lease is not None and now_ns >= self._next_heartbeat_ns:
+            self._next_heartbeat_ns = now_ns + int(config.heartbeat_interval_s * 1e9)
+            server.send(lease.identity, HeartbeatReply(state=self.state.value, unacked=len(self.spool)))
+        return lease
 
     def handle_payload(self, identity: bytes, payload: bytes) -> str:
         """Decode, validate and act on one message; every failure becomes an ``error`` or ``rejected``.
