@@ -18,7 +18,8 @@ from hypothesis import strategies as st
 from pydantic import ValidationError
 
 from protocol.inputs import parse_input
-from protocol.law import _CANONICAL_INPUTS, OPERATOR_ARITY, OPERATOR_NAMES, LawSpec
+from protocol.law import _CANONICAL_INPUTS, OPERATOR_ARITY, LawSpec
+from tests.law_strategies import law_specs
 
 NAMES = sorted(_CANONICAL_INPUTS)
 CONSTANTS = st.one_of(
@@ -38,26 +39,14 @@ def _spelled(name: str, variant: int) -> str:
 
 
 @st.composite
-def laws(draw: st.DrawFn) -> LawSpec:
-    """Valid laws of every shape: any inputs and spellings, operator lists, constants, 1 or 4 outputs."""
+def _spelled_inputs(draw: st.DrawFn) -> list[str]:
     names = draw(st.lists(st.sampled_from(NAMES), min_size=1, max_size=14))
-    inputs = [_spelled(name, draw(st.integers(0, 5))) for name in names]
-    operators = draw(
-        st.one_of(st.just(list(OPERATOR_NAMES)), st.lists(st.sampled_from(OPERATOR_NAMES), min_size=1))
-    )
-    constants = draw(st.lists(CONSTANTS, max_size=6))
-    n_outputs = draw(st.sampled_from([1, 4]))
-    n_registers = len(inputs) + n_outputs + len(constants)
-    row = st.tuples(
-        st.integers(0, n_registers - 1),
-        st.integers(0, n_registers - 1),
-        st.integers(0, len(operators) - 1),
-        st.integers(0, len(inputs) + n_outputs - 1),
-    )
-    rows = draw(st.lists(row, max_size=40))
-    return LawSpec(
-        instructions=rows, operators=operators, constants=constants, inputs=inputs, n_outputs=n_outputs
-    )
+    return [_spelled(name, draw(st.integers(0, 5))) for name in names]
+
+
+def laws() -> st.SearchStrategy[LawSpec]:
+    """Valid laws of every shape: any inputs and spellings, operator lists, constants, 1 or 4 outputs."""
+    return law_specs(_spelled_inputs(), CONSTANTS, max_constants=6, max_rows=40)
 
 
 def json_text(law: LawSpec) -> str:

@@ -15,9 +15,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from protocol.inputs import InputKind, parse_input
-from protocol.law import OPCODE, OPERATOR_ARITY, OPERATOR_NAMES, LawSpec
+from protocol.law import OPCODE, OPERATOR_ARITY, LawSpec
 from rt_loop import layout as L
 from rt_loop.compile import CompiledLaw, _pair_numbering_order, compile_law
+from tests.law_strategies import law_specs
 
 POOL = (
     [f"s'{i}" for i in range(1, 17)]
@@ -28,26 +29,10 @@ POOL = (
 )
 
 
-@st.composite
-def laws(draw: st.DrawFn) -> LawSpec:
+def laws() -> st.SearchStrategy[LawSpec]:
     """Random laws, Morlet inputs over-represented so several (sensor, filter) pairs are read."""
-    inputs = draw(st.lists(st.sampled_from(POOL), min_size=1, max_size=16))
-    operators = draw(
-        st.one_of(st.just(list(OPERATOR_NAMES)), st.lists(st.sampled_from(OPERATOR_NAMES), min_size=1))
-    )
-    constants = draw(st.lists(st.floats(-3, 3, allow_nan=False), max_size=5))
-    n_outputs = draw(st.sampled_from([1, 4]))
-    n_registers = len(inputs) + n_outputs + len(constants)
-    row = st.tuples(
-        st.integers(0, n_registers - 1),
-        st.integers(0, n_registers - 1),
-        st.integers(0, len(operators) - 1),
-        st.integers(0, len(inputs) + n_outputs - 1),
-    )
-    rows = draw(st.lists(row, max_size=50))
-    return LawSpec(
-        instructions=rows, operators=operators, constants=constants, inputs=inputs, n_outputs=n_outputs
-    )
+    inputs = st.lists(st.sampled_from(POOL), min_size=1, max_size=16)
+    return law_specs(inputs, st.floats(-3, 3, allow_nan=False), max_constants=5, max_rows=50)
 
 
 def reference_read(spec: LawSpec, rows: list[int]) -> set[int]:
