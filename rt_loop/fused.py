@@ -68,13 +68,28 @@ def fused_arguments(daq: object, volts: NDArray[np.float64]) -> tuple[Any, ...] 
     )
 
 
+def scratch_copies(arguments: tuple[Any, ...]) -> tuple[Any, ...]:
+    """Copies of the fused arguments with the same numba types (read-only stays read-only).
+
+    numba compiles one specialization per argument type, and a read-only array is another type:
+    a writable copy of the plant's read-only normal table would warm up a specialization the
+    loop never calls, and the first real tick would then compile for seconds.
+    """
+    copies = []
+    for a in arguments:
+        copy = np.copy(a)
+        copy.setflags(write=a.flags.writeable)
+        copies.append(copy)
+    return tuple(copies)
+
+
 def warm_up_fused(arguments: tuple[Any, ...]) -> None:
     """Compile (or load) ``sim_tick`` before deadlines matter, on scratch copies of the plant arrays."""
-    scratch = tuple(np.copy(a) for a in arguments)
+    scratch = scratch_copies(arguments)
     state = kernel.new_state()
     u = np.zeros(4, dtype=np.uint8)
     tick: Any = sim_tick
     tick(*scratch, OFF_LAW.law_i, OFF_LAW.law_f, state.f, state.i, 0, False, u)
 
 
-__all__ = ["fused_arguments", "sim_tick", "warm_up_fused"]
+__all__ = ["fused_arguments", "scratch_copies", "sim_tick", "warm_up_fused"]

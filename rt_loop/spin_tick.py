@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 from rt_loop import kernel
 from rt_loop._jit import kernel_jit, kernel_jit_inline
 from rt_loop.compile import OFF_LAW
-from rt_loop.fused import sim_tick
+from rt_loop.fused import scratch_copies, sim_tick
 from sim_plant.rng import LANE_MASK, XORSHIFT_MULTIPLIER, xorshift_next
 
 if sys.platform != "linux":  # pragma: no cover - the loop runs on Linux only
@@ -198,7 +198,7 @@ def warm_up_spin_tick(arguments: tuple[Any, ...]) -> None:
     ``arguments`` is what ``fused.fused_arguments`` returns; both the early (prefetch and spin)
     and the late path run once.
     """
-    scratch = tuple(np.copy(a) for a in arguments)
+    scratch = scratch_copies(arguments)
     state = kernel.new_state()
     u = np.zeros(4, dtype=np.uint8)
     times = new_times()

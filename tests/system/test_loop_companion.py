@@ -44,10 +44,12 @@ def _alive(pid: int) -> bool:
         return False
 
 
-def _wait(predicate: Any, timeout_s: float, what: str) -> None:
+def _wait(predicate: Any, timeout_s: float, what: str, loop: LoopProcess | None = None) -> None:
     deadline = time.monotonic() + timeout_s
     while not predicate():
-        assert time.monotonic() < deadline, f"{what} within {timeout_s} s"
+        assert time.monotonic() < deadline, f"{what} within {timeout_s} s" + (
+            f"; the loop's log:\n{loop.log()}" if loop is not None else ""
+        )
         time.sleep(0.02)
 
 
@@ -74,8 +76,8 @@ def test___lease_lapse_at_the_companion___running_result_kept_queue_dropped(tmp_
             context.term()
         with LoopClient("next", timeout_s=30) as client:
             client.connect(loop.endpoint)
-            _wait(lambda: client.status().state == "EVALUATING", 10, "e1 running")
-            _wait(lambda: client.status().lease_holder is None, 5, "the silent client's lease lapsed")
+            _wait(lambda: client.status().state == "EVALUATING", 10, "e1 running", loop)
+            _wait(lambda: client.status().lease_holder is None, 5, "the silent client's lease lapsed", loop)
             welcome = client.hello()
             assert welcome.queued == [], "the lapsed client's queued e2 must be dropped"
             got: dict[str, ResultMessage] = {}
