@@ -5,7 +5,8 @@ Run: python bench/loop.py --seconds S
 1. floor: an empty sleep-then-spin loop of S seconds on the loop's CPU (SCHED_FIFO if granted);
 2. loop: ``python -m rt_loop loop --daq sim`` paced at 2 kHz for S seconds, evaluating the
    30-instruction law (a) back to back (queue kept two deep), each ``evaluate`` timed to its
-   ``accepted``; the loop's own histograms (every tick, every state) come back in ``status``.
+   ``accepted`` and followed by a ``heartbeat`` round trip (the same path with next to no
+   handling); the loop's own histograms (every tick, every state) come back in ``status``.
 A busy process pinned to the other CPU loads the machine during both phases, so the floor and
 the loop see the same conditions. Prints ``figure: value`` lines.
 """
@@ -222,6 +223,7 @@ def loop(
             client.wait_result(client.baseline(window_s=1.0, settle_s=0.2), 60)
             law = law_a()
             rtt_ms: list[float] = []
+            heartbeat_ms: list[float] = []
             results = []
             end = time.monotonic() + seconds
             pending: list[str] = []
@@ -230,6 +232,9 @@ def loop(
                     start = time.perf_counter()
                     pending.append(client.submit(law, window_s=0.5, settle_s=0.1))
                     rtt_ms.append((time.perf_counter() - start) * 1e3)
+                    start = time.perf_counter()
+                    client.heartbeat()
+                    heartbeat_ms.append((time.perf_counter() - start) * 1e3)
                 message = client.poll_result(30)
                 if message is None:
                     raise SystemExit("no result within 30 s")
@@ -265,6 +270,11 @@ def loop(
     _figure("accept_rtt_p50_ms", float(np.percentile(rtt_ms, 50)))
     _figure("accept_rtt_ms", float(np.percentile(rtt_ms, 99)))
     _figure("accept_rtt_max_ms", max(rtt_ms))
+    # the same path with next to no handling: what client, ZeroMQ and the wake-ups cost alone
+    heartbeat_p99 = float(np.percentile(heartbeat_ms, 99))
+    _figure("heartbeat_rtt_p50_ms", float(np.percentile(heartbeat_ms, 50)))
+    _figure("heartbeat_rtt_p99_ms", heartbeat_p99)
+    _figure("accept_over_heartbeat_rtt_p99_ratio", float(np.percentile(rtt_ms, 99)) / heartbeat_p99)
     # the loop thread's own handling (with a companion: of its frames), what must fit a tick's slack
     _figure("handle_message_p99_us", status.handle_p99_us)
     _figure("handle_message_max_us", status.handle_max_us)
