@@ -383,11 +383,9 @@ class LoopDaemon(RequestHandlers):
                     server.wait_readable(1)
                 wake = pc()
                 deadline = wake
-            if in_numba:
-                pass
-            elif fused is not None and self.replay_cmds is None:
+            if not in_numba and fused is not None and self.replay_cmds is None:
                 fused_tick(*fused, self.law_i, self.law_f, sf, si, self.job_k, self.in_window, u)
-            else:
+            elif not in_numba:
                 try:
                     daq.read_into(volts)
                 except DaqError:
