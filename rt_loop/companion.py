@@ -338,8 +338,12 @@ def _has_fifo() -> bool:
         return False
 
 
-def _child_setup(config: LoopConfig, loop_cpu: int | None) -> None:
-    """Signals are the loop's business; die with the loop; run beside it, a little below its priority."""
+def _child_setup(config: LoopConfig, loop_cpu: int | None, realtime: bool) -> None:
+    """Signals are the loop's business; die with the loop; run beside it, a little below its priority.
+
+    ``realtime`` is what the loop asks for itself (paced clocks with ``realtime``): an unpaced
+    loop takes no real-time setup, and neither does its companion.
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     signal.signal(signal.SIGALRM, signal.SIG_DFL)
@@ -349,7 +353,7 @@ def _child_setup(config: LoopConfig, loop_cpu: int | None) -> None:
         libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
     except (OSError, AttributeError):
         pass
-    if not config.realtime:
+    if not realtime:
         return
     try:
         cpus = set(os.sched_getaffinity(0))
@@ -409,8 +413,8 @@ def _run_child(
     identity: tuple[str, int, str],
     loop_cpu: int | None,
 ) -> int:
-    _child_setup(config, loop_cpu)
     loop_id, rate_hz, clock = identity
+    _child_setup(config, loop_cpu, realtime=config.realtime and clock != "unpaced")
     companion = Companion(config, rig, link, loop_id, rate_hz, clock)
     try:
         endpoint = companion.bind()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import signal
 import threading
 import time
 from collections.abc import Iterator
@@ -26,7 +28,7 @@ from protocol.messages import (
     StatusRequest,
     Welcome,
 )
-from rt_loop.companion import Companion
+from rt_loop.companion import Companion, _child_setup
 from rt_loop.link import Link, link_pair
 from tests.unit.rt_loop.daemon_fakes import ALWAYS_ON, RIG, loop_config
 
@@ -172,3 +174,34 @@ def test___a_rejected_law___does_not_break_keep_warm(tmp_path: Path) -> None:
         assert isinstance(h.ask(HeartbeatRequest(id=3)), HeartbeatReply)
     finally:
         h.close()
+
+
+def _policy_after_child_setup(tmp_path: Path, realtime: bool) -> tuple[int, bool]:
+    """Run the companion's process setup in a forked child; its (scheduling policy, SIGTERM ignored)."""
+    read_fd, write_fd = os.pipe()
+    pid = os.fork()
+    if pid == 0:
+        code = 1
+        try:
+            _child_setup(loop_config(tmp_path, realtime=True), None, realtime=realtime)
+            sigterm_ignored = signal.getsignal(signal.SIGTERM) is signal.SIG_IGN
+            os.write(write_fd, f"{os.sched_getscheduler(0)} {int(sigterm_ignored)}".encode())
+            code = 0
+        finally:
+            os._exit(code)
+    os.close(write_fd)
+    _, status = os.waitpid(pid, 0)
+    text = os.read(read_fd, 100).decode()
+    os.close(read_fd)
+    assert os.waitstatus_to_exitcode(status) == 0, text
+    policy, flag = text.split()
+    return int(policy), flag == "1"
+
+
+def test___child_setup___real_time_only_when_the_loop_asks_for_it(tmp_path: Path) -> None:
+    policy, ignores_sigterm = _policy_after_child_setup(tmp_path, realtime=False)
+    assert policy == os.SCHED_OTHER and ignores_sigterm
+    policy, _ = _policy_after_child_setup(tmp_path, realtime=True)
+    assert policy in (os.SCHED_FIFO, os.SCHED_OTHER)  # FIFO where permitted (root here), else as it was
+    if os.geteuid() == 0:
+        assert policy == os.SCHED_FIFO
