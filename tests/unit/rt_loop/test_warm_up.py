@@ -34,7 +34,14 @@ def test___scratch_copies___keep_each_arguments_numba_type() -> None:
 
 
 def test___paced_loop_on_the_simulated_plant___compiles_nothing_after_start(tmp_path: Path) -> None:
-    daemon = make_daemon(tmp_path, daq=SimulatedDaq(RIG, seed=2), paced=True, realtime=False)
+    daemon = make_daemon(
+        tmp_path,
+        daq=SimulatedDaq(RIG, seed=2),
+        paced=True,
+        realtime=False,
+        max_missed_per_window=1_000_000,  # a shared test machine misses deadlines; not the point here
+        fault_missed_per_window=1_000_000,
+    )
     try:
         after_start = _signatures()
         hello_and_baseline(daemon)
