@@ -32,7 +32,7 @@ from protocol.messages import Evaluate
 from rt_loop.client import LoopClient
 from rt_loop.compile import compile_law
 from rt_loop.realtime import apply_realtime, default_cpu, drop_realtime
-from rt_loop.timing import run_floor, wait_until
+from rt_loop.timing import run_floor, sleep_until, wait_until
 
 PERIOD_NS = 500_000
 MARGIN_NS = 100_000
@@ -72,22 +72,26 @@ def floor(seconds: float, cpu: int | None) -> None:
     _figure("floor_missed_per_1e6_ticks", stats.missed * 1e6 / max(stats.ticks, 1))
 
 
-def tick_path(ticks: int = 20_000) -> None:
-    """The fused tick (plant step + kernel + latch) alone: back to back, paced, then spin_tick paced."""
+def _fused_setup() -> tuple[tuple[Any, ...], Any, Any, np.ndarray]:
+    """A fresh simulated plant's fused arguments, law (a) compiled, a kernel state and the lines."""
     from hw_drivers.sim_daq import SimulatedDaq
     from protocol.rig import RigConfig
     from rt_loop import kernel
-    from rt_loop.fused import fused_arguments, sim_tick, warm_up_fused
+    from rt_loop.fused import fused_arguments
 
-    volts = np.zeros(16)
     daq = SimulatedDaq(RigConfig.model_validate({}), seed=1)
     daq.start()
-    arguments = fused_arguments(daq, volts)
+    arguments = fused_arguments(daq, np.zeros(16))
     assert arguments is not None
+    return arguments, compile_law(law_a()), kernel.new_state(), np.zeros(4, dtype=np.uint8)
+
+
+def tick_path(ticks: int = 20_000) -> None:
+    """The fused tick (plant step + kernel + latch) alone: back to back, paced, then spin_tick paced."""
+    from rt_loop.fused import sim_tick, warm_up_fused
+
+    arguments, law, state, u = _fused_setup()
     warm_up_fused(arguments)
-    law = compile_law(law_a())
-    state = kernel.new_state()
-    u = np.zeros(4, dtype=np.uint8)
     tick: Any = sim_tick
     p99: dict[str, float] = {}
     for paced in (False, True):
@@ -109,30 +113,17 @@ def tick_path(ticks: int = 20_000) -> None:
 
 def spin_tick_paced(ticks: int) -> float:
     """``spin_tick`` paced: sleep to the margin before each deadline, spin and tick inside numba; its p99."""
-    from hw_drivers.sim_daq import SimulatedDaq
-    from protocol.rig import RigConfig
-    from rt_loop import kernel
-    from rt_loop.fused import fused_arguments
     from rt_loop.spin_tick import T_DONE, T_WAKE, new_times, spin_tick, warm_up_spin_tick
 
-    volts = np.zeros(16)
-    daq = SimulatedDaq(RigConfig.model_validate({}), seed=1)
-    daq.start()
-    arguments = fused_arguments(daq, volts)
-    assert arguments is not None
+    arguments, law, state, u = _fused_setup()
     warm_up_spin_tick(arguments)
-    law = compile_law(law_a())
-    state = kernel.new_state()
-    u = np.zeros(4, dtype=np.uint8)
     out = new_times()
     spin: Any = spin_tick
     compute = np.empty(ticks)
     t0 = time.perf_counter_ns() + PERIOD_NS
     for k in range(ticks):
         deadline = t0 + k * PERIOD_NS
-        remaining = deadline - MARGIN_NS - time.perf_counter_ns()
-        if remaining > 0:
-            time.sleep(remaining * 1e-9)
+        sleep_until(deadline, MARGIN_NS)
         spin(*arguments, law.law_i, law.law_f, state.f, state.i, k, True, u, deadline, out)
         compute[k] = (out[T_DONE] - out[T_WAKE]) / 1000
     p99 = float(np.percentile(compute[100:], 99))
