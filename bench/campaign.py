@@ -45,7 +45,7 @@ def _evaluation_ms(repeats: int) -> tuple[float, float]:
     from learner.evaluators.base import BaselineRef, EvaluationTask, Timeline
     from learner.evaluators.batch_worker import run_task, warm_up
     from learner.lgp import law_from_expression, literals_in_expression
-    from rt_loop import batch
+    from rt_loop.law import batch
 
     warm_up()
     expression = "h5/h8 - 0.622"

@@ -23,8 +23,8 @@ from bench._laws import law_a, law_b, law_c
 from protocol import codec
 from protocol.law import LawSpec
 from protocol.messages import Evaluate
-from rt_loop.compile import compile_law
-from rt_loop.kernel import new_state, run_block, tick, warm_up
+from rt_loop.law.compile import compile_law
+from rt_loop.law.kernel import new_state, run_block, tick, warm_up
 
 rtsys: Any = importlib.import_module("numba.core.runtime").rtsys
 

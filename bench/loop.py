@@ -27,12 +27,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import numpy as np
 
 from bench._laws import law_a
+from learner.client import LoopClient
 from protocol import codec
 from protocol.messages import Evaluate
-from rt_loop.client import LoopClient
-from rt_loop.compile import compile_law
-from rt_loop.realtime import apply_realtime, default_cpu, drop_realtime
-from rt_loop.timing import run_floor, sleep_until, wait_until
+from rt_loop.daemon.realtime import apply_realtime, default_cpu, drop_realtime
+from rt_loop.daemon.timing import run_floor, sleep_until, wait_until
+from rt_loop.law.compile import compile_law
 
 PERIOD_NS = 500_000
 MARGIN_NS = 100_000
@@ -74,10 +74,10 @@ def floor(seconds: float, cpu: int | None) -> None:
 
 def _fused_setup() -> tuple[tuple[Any, ...], Any, Any, np.ndarray]:
     """A fresh simulated plant's fused arguments, law (a) compiled, a kernel state and the lines."""
+    from hw_drivers.fused import fused_arguments
     from hw_drivers.sim_daq import SimulatedDaq
     from protocol.rig import RigConfig
-    from rt_loop import kernel
-    from rt_loop.fused import fused_arguments
+    from rt_loop.law import kernel
 
     daq = SimulatedDaq(RigConfig.model_validate({}), seed=1)
     daq.start()
@@ -88,7 +88,7 @@ def _fused_setup() -> tuple[tuple[Any, ...], Any, Any, np.ndarray]:
 
 def tick_path(ticks: int = 20_000) -> None:
     """The fused tick (plant step + kernel + latch) alone: back to back, paced, then spin_tick paced."""
-    from rt_loop.fused import sim_tick, warm_up_fused
+    from hw_drivers.fused import sim_tick, warm_up_fused
 
     arguments, law, state, u = _fused_setup()
     warm_up_fused(arguments)
@@ -113,7 +113,7 @@ def tick_path(ticks: int = 20_000) -> None:
 
 def spin_tick_paced(ticks: int) -> float:
     """``spin_tick`` paced: sleep to the margin before each deadline, spin and tick inside numba; its p99."""
-    from rt_loop.spin_tick import T_DONE, T_WAKE, new_times, spin_tick, warm_up_spin_tick
+    from hw_drivers.spin_tick import T_DONE, T_WAKE, new_times, spin_tick, warm_up_spin_tick
 
     arguments, law, state, u = _fused_setup()
     warm_up_spin_tick(arguments)

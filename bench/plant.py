@@ -24,8 +24,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench._laws import law_a
 from protocol.law import OPCODE, LawSpec
-from rt_loop.batch import Timeline, evaluate_law
-from rt_loop.compile import compile_law
+from rt_loop.law.batch import Timeline, evaluate_law
+from rt_loop.law.compile import compile_law
 from sim_plant import layout as L
 from sim_plant.model import plant_step
 from sim_plant.openloop import PeriodicCase, evaluate_pattern

@@ -35,7 +35,7 @@ from learner.stopping import StopDecision, should_stop
 from learner.store import CampaignStore, IndividualRow, LawRow, RankingRow
 from protocol.constants import N_SENSORS, SAMPLE_RATE_HZ
 from protocol.law import LawSpec
-from rt_loop.compile import CompiledLaw, compile_law
+from rt_loop.law.compile import CompiledLaw, compile_law
 
 Offspring = tuple[LawSpec, str, tuple[tuple[int, int], ...], str | None]
 """A law to place in the next generation: (law, operator, parents, origin)."""

@@ -7,7 +7,7 @@ from typing import Any
 
 import structlog
 
-from rt_loop.logs import structlog_settings
+from rt_loop.daemon.logs import structlog_settings
 
 
 class _StderrLogger:

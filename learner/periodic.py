@@ -54,7 +54,7 @@ class PeriodicCase:
 
 def _sine_samples(period: int) -> np.ndarray:
     """h_j over one period exactly as the kernel's table holds it."""
-    from rt_loop.features import harmonic_periods, harmonic_table
+    from rt_loop.law.features import harmonic_periods, harmonic_table
 
     row = list(harmonic_periods()).index(period)
     return np.asarray(harmonic_table()[row, :period], dtype=np.float64)

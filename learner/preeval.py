@@ -18,9 +18,9 @@ from numpy.typing import NDArray
 
 from protocol.constants import N_SENSORS, N_VALVE_LINES
 from protocol.inputs import InputKind, parse_input
-from rt_loop.compile import CompiledLaw
-from rt_loop.features import harmonic_periods
-from rt_loop.kernel import KernelState, new_state, run_block, warm_up
+from rt_loop.law.compile import CompiledLaw
+from rt_loop.law.features import harmonic_periods
+from rt_loop.law.kernel import KernelState, new_state, run_block, warm_up
 
 _PERIODS = [int(p) for p in harmonic_periods()]
 EQUIVALENCE_SAMPLES = 2 * reduce(math.lcm, _PERIODS, 1)

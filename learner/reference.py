@@ -59,8 +59,8 @@ def reference_on_seeds(reference: Reference, timeline: Timeline, seeds: Sequence
 
 def law_on_seeds(law: LawSpec, timeline: Timeline, seeds: Sequence[int]) -> list[float]:
     """J of ``law`` on each of ``seeds``, divided by the sweep's baseline of the same seed."""
-    from rt_loop import batch
-    from rt_loop.compile import compile_law
+    from rt_loop.law import batch
+    from rt_loop.law.compile import compile_law
     from sim_plant.config import PlantConfig
     from sim_plant.sweep import measure_baselines
 

@@ -40,6 +40,8 @@ class ErrorCode(StrEnum):
     """``queue_depth`` evaluations are already waiting or running."""
     DUPLICATE_EVAL_ID = "duplicate_eval_id"
     """An evaluation with this ``eval_id`` is already queued or running."""
+    ALREADY_DELIVERED = "already_delivered"
+    """This ``eval_id``'s result was acknowledged in this loop's lifetime; use a new eval_id to run again."""
     NO_BASELINE = "no_baseline"
     """J needs a baseline: request a ``baseline`` first."""
     FAULT = "fault"

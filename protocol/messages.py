@@ -108,6 +108,13 @@ class Reset(_Message):
     type: Literal["reset"] = "reset"
 
 
+class Forget(_Message):
+    """The client no longer wants these results (resume, campaign end): the loop drops them from its spool."""
+
+    type: Literal["forget"] = "forget"
+    eval_ids: list[Name] = Field(min_length=1, max_length=1024)
+
+
 class Bye(_Message):
     """Give up the lease: the running evaluation finishes (its result is kept), the queue is dropped."""
 
@@ -115,12 +122,12 @@ class Bye(_Message):
 
 
 Request = Annotated[
-    Hello | Evaluate | Baseline | StatusRequest | Abort | Ack | HeartbeatRequest | Reset | Bye,
+    Hello | Evaluate | Baseline | StatusRequest | Abort | Ack | Forget | HeartbeatRequest | Reset | Bye,
     Field(discriminator="type"),
 ]
 REQUEST_ADAPTER: TypeAdapter[Request] = TypeAdapter(Request)
 REQUEST_TYPES: frozenset[str] = frozenset(
-    ("hello", "evaluate", "baseline", "status", "abort", "ack", "heartbeat", "reset", "bye")
+    ("hello", "evaluate", "baseline", "status", "abort", "ack", "forget", "heartbeat", "reset", "bye")
 )
 
 
@@ -191,6 +198,9 @@ class Welcome(_Message):
     running: str | None = None
     queued: list[str] = Field(default_factory=list)
     unacked: list[str] = Field(default_factory=list)
+    unacked_eval_ids: list[str] = Field(
+        default_factory=list, description="the eval_id of each unacked result, in the order of unacked"
+    )
     baseline_id: str | None = None
 
 
@@ -200,6 +210,10 @@ class Accepted(_Message):
     type: Literal["accepted"] = "accepted"
     eval_id: str
     queue_position: int = Field(ge=0)
+    spooled: bool = Field(
+        default=False,
+        description="the eval_id's result is already spooled: it is re-sent at once, not run again",
+    )
 
 
 class Rejected(_Message):
@@ -253,6 +267,9 @@ class Status(_Message):
     running: str | None = None
     queued: list[str] = Field(default_factory=list)
     unacked: list[str] = Field(default_factory=list)
+    unacked_eval_ids: list[str] = Field(
+        default_factory=list, description="the eval_id of each unacked result, in the order of unacked"
+    )
     baseline_id: str | None = None
     ticks: int = 0
     missed_deadlines: int = 0
@@ -298,6 +315,7 @@ class Ok(_Message):
 
     type: Literal["ok"] = "ok"
     aborted: list[str] = Field(default_factory=list)
+    forgotten: list[str] = Field(default_factory=list, description="eval ids a ``forget`` dropped")
     detail: str = ""
 
 
@@ -339,6 +357,7 @@ __all__ = [
     "Bye",
     "Error",
     "Evaluate",
+    "Forget",
     "HeartbeatReply",
     "HeartbeatRequest",
     "Hello",

@@ -3,7 +3,7 @@
 ``Plant.arrays`` exposes the flat arrays the kernels take, so that a caller's own njit
 loop (the DAQ, the batch evaluator) can call ``model.plant_step`` with no Python per tick.
 Commands given to ``step``/``run`` are those *handed to the plant* at that step: the DAQ's
-one-sample output latch is the caller's (``SimulatedDaq``, ``rt_loop.batch``), the 2-sample
+one-sample output latch is the caller's (``SimulatedDaq``, ``rt_loop.law.batch``), the 2-sample
 mechanical valve delay is the plant's.
 """
 

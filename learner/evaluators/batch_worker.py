@@ -1,4 +1,4 @@
-"""Runs evaluation tasks on the simulated plant, unpaced (rt_loop.batch): the batch back ends' work.
+"""Runs evaluation tasks on the simulated plant, unpaced (rt_loop.law.batch): the batch back ends' work.
 
 The same function runs in-process, in pool workers and on Dask workers; it depends on the
 task only (its seed included), so every back end gives the same result for the same task.
@@ -26,8 +26,8 @@ def _overrides_key(overrides: dict[str, Any]) -> tuple[tuple[str, Any], ...]:
 
 
 def run_task(task: EvaluationTask) -> Completed:
-    """One task through ``rt_loop.batch``; traces cut from the window and compressed here."""
-    from rt_loop import batch
+    """One task through ``rt_loop.law.batch``; traces cut from the window and compressed here."""
+    from rt_loop.law import batch
 
     config = _plant_config(_overrides_key(task.plant_overrides))
     record = task.short_trace_samples > 0 or task.full_trace
@@ -72,8 +72,8 @@ def warm_up() -> int:
     import os
 
     from learner.evaluators.base import Timeline
-    from rt_loop import batch
-    from rt_loop.compile import OFF_SPEC
+    from rt_loop.law import batch
+    from rt_loop.law.compile import OFF_SPEC
 
     timeline = Timeline(settle_s=0.0, window_s=0.001, rest_s=0.0, baseline_window_s=0.001)
     batch.measure_baseline(0, timeline, record_trace=True)

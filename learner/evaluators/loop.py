@@ -83,7 +83,7 @@ class _Baseline:
 
 
 class LoopEvaluator:
-    """Evaluations through ``rt_loop.client.LoopClient`` on every endpoint given."""
+    """Evaluations through ``learner.client.LoopClient`` on every endpoint given."""
 
     durable = True
 
@@ -133,7 +133,7 @@ class LoopEvaluator:
             self._check_rig(loop, inputs, max_instructions)
 
     def _connect(self, loop: _Loop, timeout_s: float) -> None:
-        from rt_loop.client import LoopClient, LoopClientError, LoopRejectedError
+        from learner.client import LoopClient, LoopClientError, LoopRejectedError
 
         client = LoopClient(f"lgpc-{self._campaign_id[:24]}", timeout_s=timeout_s)
         try:
@@ -223,7 +223,7 @@ class LoopEvaluator:
 
     def acknowledge(self, indices: Sequence[int]) -> None:
         """Tell each loop that its results for these evaluations are committed."""
-        from rt_loop.client import LoopClientError
+        from learner.client import LoopClientError
 
         for index in indices:
             for loop, result_id in self._unacked.pop(index, []):
@@ -239,7 +239,7 @@ class LoopEvaluator:
 
     def close(self) -> None:
         """Give every lease back (valves stay OFF on idle loops) and close the sockets."""
-        from rt_loop.client import LoopClientError
+        from learner.client import LoopClientError
 
         for loop in self.loops:
             if loop.client is None:
@@ -296,7 +296,7 @@ class LoopEvaluator:
 
     def _send(self, loop: _Loop, task: EvaluationTask, name: str) -> bool:
         """Send one task to one loop; False (task requeued or loop down) when it did not go."""
-        from rt_loop.client import LoopClientError, LoopRejectedError
+        from learner.client import LoopClientError, LoopRejectedError
 
         try:
             if task.kind == "baseline":
@@ -330,7 +330,7 @@ class LoopEvaluator:
         loop.needs_baseline = False
 
     def _rebaseline(self, loop: _Loop) -> None:
-        from rt_loop.client import LoopClientError
+        from learner.client import LoopClientError
 
         assert self._last_baseline is not None
         self._rebaselines += 1
@@ -346,8 +346,8 @@ class LoopEvaluator:
     # ----- receiving -----------------------------------------------------------------------
 
     def _poll(self, loop: _Loop, timeout_s: float) -> None:
+        from learner.client import LoopClientError
         from protocol.messages import Rejected
-        from rt_loop.client import LoopClientError
 
         try:
             message = loop.client.poll(timeout_s)

@@ -17,7 +17,7 @@ from protocol.constants import MORLET_TAPS, MOVING_AVERAGE_SAMPLES, N_SENSORS, N
 from protocol.law import LawSpec
 
 if TYPE_CHECKING:
-    from rt_loop.compile import CompiledLaw
+    from rt_loop.law.compile import CompiledLaw
 
 WARMUP_SAMPLES = MOVING_AVERAGE_SAMPLES + MORLET_TAPS
 """Rows a fresh kernel needs before s', s_bar and s_hat are those of a running loop."""
@@ -45,7 +45,7 @@ class CommandGenerator:
     """Runs laws through the kernel over recorded Cp, reusing one state buffer and compiled laws."""
 
     def __init__(self) -> None:
-        from rt_loop.kernel import new_state, run_block
+        from rt_loop.law.kernel import new_state, run_block
 
         template = new_state()
         self._f0 = template.f.copy()
@@ -56,7 +56,7 @@ class CommandGenerator:
 
     def compiled(self, law: LawSpec) -> CompiledLaw:
         """The law packed for the kernel (cached by hash)."""
-        from rt_loop.compile import compile_law
+        from rt_loop.law.compile import compile_law
 
         key = law.content_hash()
         found = self._compiled.get(key)

@@ -13,9 +13,9 @@ from typing import Any
 import pytest
 import zmq
 
+from learner.client import LoopClient
 from protocol import codec
 from protocol.messages import Baseline, Evaluate, Hello, ResultMessage
-from rt_loop.client import LoopClient
 from tests.system.loop_process import PERIODIC, LoopProcess, loop_process
 
 pytestmark = pytest.mark.system

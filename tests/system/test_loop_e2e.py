@@ -9,10 +9,10 @@ import h5py
 import numpy as np
 import pytest
 
+from learner.client import LoopClient
 from protocol.rig import RigConfig
 from protocol.version import SOFTWARE_VERSION
-from rt_loop.client import LoopClient
-from rt_loop.outcome import unforced_array
+from rt_loop.daemon.outcome import unforced_array
 from tests.system.loop_process import FEEDBACK, GUARDED, NAN_HOLD, PERIODIC, loop_process
 
 pytestmark = pytest.mark.system

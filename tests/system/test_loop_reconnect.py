@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
+from learner.client import LoopClient, LoopRejectedError
 from protocol.errors import ErrorCode
-from rt_loop.client import LoopClient, LoopRejectedError
 from tests.system.loop_process import PERIODIC, loop_process
 
 pytestmark = pytest.mark.system
@@ -19,7 +19,7 @@ pytestmark = pytest.mark.system
 CHILD = textwrap.dedent(
     """
     import sys, time
-    from rt_loop.client import LoopClient
+    from learner.client import LoopClient
     from tests.system.loop_process import PERIODIC
     client = LoopClient("campaign-7", timeout_s=30)
     client.connect(sys.argv[1])

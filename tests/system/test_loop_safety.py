@@ -12,11 +12,11 @@ from typing import Any
 import pytest
 import zmq
 
+from learner.client import LoopClient
 from protocol import codec
 from protocol.errors import ErrorCode
 from protocol.law import LawSpec
 from protocol.messages import Baseline, Error, Evaluate, Hello, Rejected, Reply, ResultMessage, StatusRequest
-from rt_loop.client import LoopClient
 from tests.system.loop_process import PERIODIC, LoopProcess, loop_process
 
 pytestmark = pytest.mark.system

@@ -78,7 +78,7 @@ def _seconds(value: str) -> float:
 
 
 def test___loop_example___validates_and_agrees_with_the_unit() -> None:
-    from rt_loop.config import load_loop_config
+    from rt_loop.daemon.config import load_loop_config
 
     config = load_loop_config(SYSTEMD / "loop.example.toml")
     service = _unit("lgpc-loop.service")["Service"]

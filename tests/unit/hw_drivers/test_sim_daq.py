@@ -9,8 +9,8 @@ import pytest
 from hw_drivers.base import DaqBackend, DaqReadError, DaqWriteError
 from hw_drivers.sim_daq import SimulatedDaq, simulated_read
 from protocol.rig import AuxiliaryChannel, QSource, RigConfig, SensorChannel
-from rt_loop.compile import OFF_LAW
-from rt_loop.kernel import new_state, set_calibration, tick
+from rt_loop.law.compile import OFF_LAW
+from rt_loop.law.kernel import new_state, set_calibration, tick
 from sim_plant import layout as PL
 from sim_plant.plant import Plant
 

@@ -214,7 +214,7 @@ def test___campaign_seed___takes_the_best_law_of_an_earlier_store(tmp_path: Path
     assert seeded[1] == "seed"
     from learner.preeval import CommandRunner
     from protocol.law import LawSpec
-    from rt_loop.compile import compile_law
+    from rt_loop.law.compile import compile_law
 
     runner = CommandRunner()
     single = runner.commands(compile_law(LawSpec.model_validate_json(best_json)), runner.zeros(1200))

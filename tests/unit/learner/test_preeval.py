@@ -14,7 +14,7 @@ from learner.preeval import (
     reads_only_harmonics,
     verdict_of,
 )
-from rt_loop.compile import CompiledLaw, compile_law
+from rt_loop.law.compile import CompiledLaw, compile_law
 from tests.unit.learner.campaign_fakes import unforced_cp
 
 H = [f"h{j}" for j in range(1, 10)]

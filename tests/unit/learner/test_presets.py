@@ -9,7 +9,7 @@ from learner.lgp import law_from_expression, literals_in_expression
 from learner.periodic import periodic_grid, reachable_cases
 from learner.preeval import CommandRunner
 from learner.presets import canonical_name, preset_config
-from rt_loop.compile import compile_law
+from rt_loop.law.compile import compile_law
 
 H = [f"h{j}" for j in range(1, 10)]
 S = [f"s'{i}" for i in range(1, 13)]

@@ -11,7 +11,7 @@ from learner.lgp import LawShape, campaign_constants, law_from_expression, liter
 from learner.preeval import CommandRunner
 from learner.seeding import adapt_law
 from protocol.law import LawSpec
-from rt_loop.compile import compile_law
+from rt_loop.law.compile import compile_law
 from tests.unit.learner.campaign_fakes import unforced_cp
 
 SISO = ("shat4_1", "shat4_2", "shat4_3", "shat4_4", "shat4_5", "sbar4", "s'4")

@@ -28,6 +28,7 @@ from protocol.messages import (
     Bye,
     Error,
     Evaluate,
+    Forget,
     HeartbeatReply,
     HeartbeatRequest,
     Hello,
@@ -88,6 +89,7 @@ REQUESTS = [
     StatusRequest(id=5),
     Abort(id=6, eval_id=None),
     Ack(id=7, result_id="abc"),
+    Forget(id=12, eval_ids=["e1", "e2"]),
     HeartbeatRequest(id=8, session="s"),
     Reset(id=9),
     Bye(id=10),
@@ -129,8 +131,10 @@ REPLIES = [
         heartbeat_interval_s=0.5,
         lease_timeout_s=5.0,
         unacked=["a"],
+        unacked_eval_ids=["e0"],
     ),
     Accepted(id=2, eval_id="e1", queue_position=1),
+    Accepted(id=2, eval_id="e0", queue_position=0, spooled=True),
     Rejected(id=3, code=ErrorCode.QUEUE_FULL, message="full", eval_id="e3"),
     ResultMessage(
         id=2,
@@ -143,6 +147,7 @@ REPLIES = [
     Error(id=None, code=ErrorCode.BAD_ENCODING, message="x"),
     HeartbeatReply(state="IDLE", unacked=2),
     Ok(id=6, aborted=["e1"]),
+    Ok(id=7, forgotten=["e0"]),
 ]
 
 

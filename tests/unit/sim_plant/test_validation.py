@@ -3,7 +3,7 @@
 Runs follow the note's reference protocol unless an item says otherwise: 2 s unforced
 from the initial state, then 10 s with the law, J = mean recorded Cp over the 10 s / -C_b0,
 8 seeds (the reference table's), seed-averaged. Laws run through the real tick kernel
-(rt_loop.batch), periodic cases as exact command sequences (sim_plant.openloop).
+(rt_loop.law.batch), periodic cases as exact command sequences (sim_plant.openloop).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import pytest
 from scipy.signal import welch
 
 from protocol.law import OPCODE, LawSpec
-from rt_loop.batch import BatchEvaluation, Timeline, evaluate_law
+from rt_loop.law.batch import BatchEvaluation, Timeline, evaluate_law
 from sim_plant.config import PlantConfig
 from sim_plant.openloop import PeriodicCase, reference_j
 from sim_plant.plant import Plant

@@ -1,0 +1,325 @@
+"""The one tick kernel: volts -> Cp -> features -> law -> NaN hold -> Heaviside -> 1 ms guard.
+
+Every use of a law (real-time loop, pre-evaluation, batch campaigns, analysis) runs this
+kernel on a ``CompiledLaw``; it mutates the flat state arrays it is given and allocates nothing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from protocol.constants import GUARD_MIN_TICKS
+from rt_loop.law import layout as L
+from rt_loop.law._jit import keep_alive, kernel_jit, kernel_jit_inline
+from rt_loop.law.features import harmonic_periods, harmonic_table, morlet_kernels
+
+_HARMONIC_TABLE = harmonic_table()
+_HARMONIC_PERIODS = harmonic_periods()
+_MORLET = morlet_kernels()
+
+_MA = L.MA
+_NS = L.NS
+_NL = L.NL
+_GUARD = GUARD_MIN_TICKS
+
+
+@dataclass
+class KernelState:
+    """The kernel's preallocated state: ``f`` float64 and ``i`` int64 flat arrays (see layout.py)."""
+
+    f: NDArray[np.float64]
+    i: NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class WindowStats:
+    """What the kernel accumulated over the ticks flagged ``in_window``."""
+
+    window_ticks: int
+    mean_cp: float
+    mean_cp_per_tap: list[float]
+    duty_cycle: list[float]
+    switch_count: list[int]
+    nan_holds: int
+    guard_deferrals: int
+    nonfinite_ticks: int
+    saturated_ticks: int
+
+
+def new_state() -> KernelState:
+    """Fresh state: identity calibration, no saturation limits, lines OFF and free to switch."""
+    state = KernelState(f=np.zeros(L.F_SIZE, dtype=np.float64), i=np.zeros(L.I_SIZE, dtype=np.int64))
+    set_calibration(state, np.ones(L.NS), np.zeros(L.NS))
+    state.i[L.I_TICKS_IN_STATE : L.I_TICKS_IN_STATE + L.NL] = GUARD_MIN_TICKS
+    return state
+
+
+def set_calibration(
+    state: KernelState,
+    scale: NDArray[np.float64] | list[float],
+    bias: NDArray[np.float64] | list[float],
+    min_v: NDArray[np.float64] | list[float] | None = None,
+    max_v: NDArray[np.float64] | list[float] | None = None,
+) -> None:
+    """Cp_i = scale_i * v_i + bias_i; a volt outside [min_v, max_v] counts as saturated."""
+    state.f[L.F_SCALE : L.F_SCALE + L.NS] = scale
+    state.f[L.F_BIAS : L.F_BIAS + L.NS] = bias
+    state.f[L.F_VMIN : L.F_VMIN + L.NS] = -np.inf if min_v is None else min_v
+    state.f[L.F_VMAX : L.F_VMAX + L.NS] = np.inf if max_v is None else max_v
+
+
+def reset_accumulators(state: KernelState) -> None:
+    """Zero the window statistics (not the signals, the moving averages nor the guard)."""
+    state.f[L.F_ACC_MEAN : L.F_ACC_TAP + L.NS] = 0.0
+    state.i[L.I_WINDOW_TICKS : L.I_SATURATED + 1] = 0
+
+
+def window_stats(state: KernelState) -> WindowStats:
+    """Read the accumulators into plain Python numbers."""
+    f, i = state.f, state.i
+    ticks = int(i[L.I_WINDOW_TICKS])
+    denominator = max(ticks, 1)
+    return WindowStats(
+        window_ticks=ticks,
+        mean_cp=float(f[L.F_ACC_MEAN]) / denominator,
+        mean_cp_per_tap=[float(v) / denominator for v in f[L.F_ACC_TAP : L.F_ACC_TAP + L.NS]],
+        duty_cycle=[int(v) / denominator for v in i[L.I_ON_TICKS : L.I_ON_TICKS + L.NL]],
+        switch_count=[int(v) for v in i[L.I_SWITCHES : L.I_SWITCHES + L.NL]],
+        nan_holds=int(i[L.I_NAN_HOLDS]),
+        guard_deferrals=int(i[L.I_DEFERRALS]),
+        nonfinite_ticks=int(i[L.I_NONFINITE]),
+        saturated_ticks=int(i[L.I_SATURATED]),
+    )
+
+
+def lines(state: KernelState) -> list[int]:
+    """The 4 valve line states the guard holds now."""
+    return [int(v) for v in state.i[L.I_LINE : L.I_LINE + L.NL]]
+
+
+@kernel_jit_inline
+def _update_signals(
+    sf: NDArray[np.float64], si: NDArray[np.int64], volts: NDArray[np.float64]
+) -> tuple[float, bool, bool]:
+    """Calibrate, update moving averages and fluctuation rings; return (sum Cp, nonfinite, saturated)."""
+    pos = si[L.I_POS]
+    count = si[L.I_COUNT]
+    if count < _MA:
+        count += 1
+        si[L.I_COUNT] = count
+    inverse = 1.0 / count
+    cp_sum = 0.0
+    nonfinite = False
+    saturated = False
+    for c in range(_NS):
+        v = volts[c]
+        if v < sf[L.F_VMIN + c] or v > sf[L.F_VMAX + c]:
+            saturated = True
+        cp = sf[L.F_SCALE + c] * v + sf[L.F_BIAS + c]
+        if not np.isfinite(cp):
+            nonfinite = True
+        ring = L.F_MA_RING + c * _MA
+        running = sf[L.F_MSUM + c] + cp - sf[ring + pos]
+        sf[ring + pos] = cp
+        if not np.isfinite(running):
+            running = 0.0
+            for m in range(_MA):
+                running += sf[ring + m]
+        sf[L.F_MSUM + c] = running
+        mean = running * inverse
+        fluct = cp - mean
+        sf[L.F_CP + c] = cp
+        sf[L.F_MEAN + c] = mean
+        sf[L.F_FLUCT + c] = fluct
+        fring = L.F_FLUCT_RING + c * 2 * _MA
+        sf[fring + pos] = fluct
+        sf[fring + pos + _MA] = fluct
+        cp_sum += cp
+    si[L.I_POS] = pos + 1 if pos + 1 < _MA else 0
+    return cp_sum, nonfinite, saturated
+
+
+@kernel_jit_inline
+def _morlet(law_i: NDArray[np.int32], sf: NDArray[np.float64], si: NDArray[np.int64]) -> None:
+    """s_hat(n) = sum_m psi(tau_m) s'(n - 199 + m) for the (sensor, filter) pairs the law reads."""
+    n_pairs = law_i[L.L_N_PAIRS]
+    if n_pairs == 0:
+        return
+    start = si[L.I_POS]  # the oldest of the last 200 samples, just overwritten slot + 1
+    base = law_i[L.L_PAIRS]
+    for p in range(n_pairs):
+        sensor = law_i[base + 2 * p]
+        filt = law_i[base + 2 * p + 1]
+        ring = L.F_FLUCT_RING + sensor * 2 * _MA + start
+        acc = 0.0
+        for m in range(_MA):
+            acc += _MORLET[filt, m] * sf[ring + m]
+        sf[L.F_MORLET_OUT + p] = acc
+
+
+@kernel_jit_inline
+def _run_program(
+    law_i: NDArray[np.int32], law_f: NDArray[np.float64], sf: NDArray[np.float64], k: int
+) -> None:
+    """Initialise the registers from the signals and run the effective instructions."""
+    n_instr = law_i[L.L_N_INSTRUCTIONS]
+    n_inputs = law_i[L.L_N_INPUTS]
+    n_outputs = law_i[L.L_N_OUTPUTS]
+    n_constants = law_i[L.L_N_CONSTANTS]
+    bind = law_i[L.L_BINDINGS]
+    regs = L.F_REGS
+    for r in range(n_inputs):
+        kind = law_i[bind + 3 * r]
+        sensor = law_i[bind + 3 * r + 1]
+        index = law_i[bind + 3 * r + 2]
+        value = 0.0
+        if kind == L.KIND_FLUCTUATION:
+            value = sf[L.F_FLUCT + sensor]
+        elif kind == L.KIND_MOVING_AVERAGE:
+            value = sf[L.F_MEAN + sensor]
+        elif kind == L.KIND_RAW:
+            value = sf[L.F_CP + sensor]
+        elif kind == L.KIND_MORLET:
+            value = sf[L.F_MORLET_OUT + index]
+        elif kind == L.KIND_HARMONIC:
+            value = _HARMONIC_TABLE[index, k % _HARMONIC_PERIODS[index]]
+        sf[regs + r] = value
+    for o in range(n_outputs):
+        sf[regs + n_inputs + o] = 0.0
+    first_constant = regs + n_inputs + n_outputs
+    for c in range(n_constants):
+        sf[first_constant + c] = law_f[c]
+    prog = law_i[L.L_PROGRAM]
+    for n in range(n_instr):
+        row = prog + 4 * n
+        a = sf[regs + law_i[row]]
+        b = sf[regs + law_i[row + 1]]
+        op = law_i[row + 2]
+        if op == 0:
+            result = a + b
+        elif op == 1:
+            result = a - b
+        elif op == 2:
+            result = a * b
+        elif op == 3:
+            result = a / b
+        elif op == 4:
+            result = np.sin(a)
+        elif op == 5:
+            result = np.cos(a)
+        elif op == 6:
+            result = np.tanh(a)
+        else:
+            result = np.log10(np.abs(a))
+        sf[regs + law_i[row + 3]] = result
+
+
+@kernel_jit_inline
+def _drive_lines(
+    law_i: NDArray[np.int32],
+    sf: NDArray[np.float64],
+    si: NDArray[np.int64],
+    in_window: bool,
+    u_out: NDArray[np.uint8],
+) -> None:
+    """NaN/Inf hold, Heaviside, and the 2-tick minimum ON/OFF guard per line (no queue)."""
+    n_inputs = law_i[L.L_N_INPUTS]
+    n_outputs = law_i[L.L_N_OUTPUTS]
+    for e in range(_NL):
+        counted = in_window and (n_outputs == _NL or e == 0)
+        output = e if n_outputs == _NL else 0
+        y = sf[L.F_REGS + n_inputs + output]
+        if np.isfinite(y):
+            request = 1 if y > 0.0 else 0
+        else:
+            request = si[L.I_REQUEST + e]
+            if counted:
+                si[L.I_NAN_HOLDS] += 1
+        si[L.I_REQUEST + e] = request
+        line = si[L.I_LINE + e]
+        if request != line and si[L.I_TICKS_IN_STATE + e] >= _GUARD:
+            line = request
+            si[L.I_LINE + e] = line
+            si[L.I_TICKS_IN_STATE + e] = 1
+            if in_window:
+                si[L.I_SWITCHES + e] += 1
+        else:
+            si[L.I_TICKS_IN_STATE + e] += 1
+            if counted and request != line:
+                si[L.I_DEFERRALS] += 1
+        u_out[e] = line
+        if in_window:
+            si[L.I_ON_TICKS + e] += line
+
+
+@kernel_jit_inline
+def _accumulate(
+    sf: NDArray[np.float64],
+    si: NDArray[np.int64],
+    cp_sum: float,
+    nonfinite: bool,
+    saturated: bool,
+    in_window: bool,
+) -> None:
+    """Count the tick and, in the window, add its Cp and sensor flags to the J statistics."""
+    si[L.I_TICKS] += 1
+    if in_window:
+        si[L.I_WINDOW_TICKS] += 1
+        sf[L.F_ACC_MEAN] += cp_sum / _NS
+        for c in range(_NS):
+            sf[L.F_ACC_TAP + c] += sf[L.F_CP + c]
+        if nonfinite:
+            si[L.I_NONFINITE] += 1
+        if saturated:
+            si[L.I_SATURATED] += 1
+
+
+@kernel_jit
+def tick(
+    law_i: NDArray[np.int32],
+    law_f: NDArray[np.float64],
+    sf: NDArray[np.float64],
+    si: NDArray[np.int64],
+    volts: NDArray[np.float64],
+    k: int,
+    in_window: bool,
+    u_out: NDArray[np.uint8],
+) -> None:
+    """One sample: ``u_out`` receives the 4 lines to apply at the next sample; k drives h_j."""
+    cp_sum, nonfinite, saturated = _update_signals(sf, si, volts)
+    _morlet(law_i, sf, si)
+    _run_program(law_i, law_f, sf, k)
+    _drive_lines(law_i, sf, si, in_window, u_out)
+    _accumulate(sf, si, cp_sum, nonfinite, saturated, in_window)
+    keep_alive(law_i, law_f, sf, si, volts, u_out)
+
+
+@kernel_jit
+def run_block(
+    law_i: NDArray[np.int32],
+    law_f: NDArray[np.float64],
+    sf: NDArray[np.float64],
+    si: NDArray[np.int64],
+    volts_block: NDArray[np.float64],
+    k0: int,
+    in_window: bool,
+    u_block: NDArray[np.uint8],
+) -> None:
+    """Run ``tick`` over recorded samples (rows of ``volts_block``) with k = k0, k0 + 1, ..."""
+    for n in range(volts_block.shape[0]):
+        tick(law_i, law_f, sf, si, volts_block[n], k0 + n, in_window, u_block[n])
+    keep_alive(law_i, law_f, sf, si, volts_block, u_block)
+
+
+def warm_up() -> None:
+    """Compile (or load from cache) the kernel before any deadline matters."""
+    from rt_loop.law.compile import OFF_LAW
+
+    state = new_state()
+    volts = np.zeros((2, max(L.NS, 1)), dtype=np.float64)
+    u_block = np.zeros((2, L.NL), dtype=np.uint8)
+    run_block(OFF_LAW.law_i, OFF_LAW.law_f, state.f, state.i, volts, 0, True, u_block)
+    tick(OFF_LAW.law_i, OFF_LAW.law_f, state.f, state.i, volts[0], 0, False, u_block[0])

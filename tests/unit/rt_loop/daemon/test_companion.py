@@ -1,0 +1,207 @@
+"""The companion in-process: admission from the loop's published state, frames to the loop, keep-warm."""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+import zmq
+
+from protocol import codec
+from protocol.errors import ErrorCode
+from protocol.law import LawSpec
+from protocol.messages import (
+    Accepted,
+    Baseline,
+    Evaluate,
+    HeartbeatReply,
+    HeartbeatRequest,
+    Hello,
+    Rejected,
+    Reply,
+    StatusRequest,
+    Welcome,
+)
+from rt_loop.daemon.companion import Companion, _child_setup
+from rt_loop.daemon.link import Link, link_pair
+from tests.unit.rt_loop.daemon.daemon_fakes import ALWAYS_ON, RIG, loop_config
+
+
+class Harness:
+    """A companion serving on a thread; the test plays the loop on the other end of the link."""
+
+    def __init__(self, tmp_path: Path, **overrides: Any) -> None:
+        (loop_read, loop_write), (child_read, child_write) = link_pair()
+        self.loop = Link(loop_read, loop_write)
+        config = loop_config(tmp_path, endpoint="tcp://127.0.0.1:*", **overrides)
+        self.companion = Companion(config, RIG, Link(child_read, child_write), "loop-id", 2000, "unpaced")
+        self.endpoint = self.companion.bind()
+        self.thread = threading.Thread(target=self.companion.serve, daemon=True)
+        self.thread.start()
+        self.context = zmq.Context()
+        self.client = self.context.socket(zmq.DEALER)
+        self.client.setsockopt(zmq.LINGER, 0)
+        self.client.connect(self.endpoint)
+
+    def ask(self, message: Any) -> Reply:
+        """Send, then the first reply that is not an unsolicited heartbeat."""
+        self.client.send(codec.encode(message))
+        while True:
+            assert self.client.poll(5000), f"no reply to {message}"
+            reply = codec.decode_reply(self.client.recv())
+            if not (isinstance(reply, HeartbeatReply) and reply.id is None):
+                return reply
+
+    def frames(self, want: int, timeout_s: float = 5.0) -> list[dict[str, Any]]:
+        got: list[dict[str, Any]] = []
+        deadline = time.monotonic() + timeout_s
+        while len(got) < want:
+            assert time.monotonic() < deadline, f"frames so far: {got}"
+            frame = self.loop.receive()
+            if frame is None:
+                time.sleep(0.001)
+            else:
+                got.append(frame)
+        return got
+
+    def publish(self, **changes: Any) -> None:
+        state: dict[str, Any] = {
+            "state": "IDLE",
+            "phase": None,
+            "fault_reason": None,
+            "shutting_down": False,
+            "clock": "unpaced",
+            "q_pa": 137.8,
+            "realtime_granted": False,
+            "realtime_missing": [],
+            "enqueued_seq": 0,
+            "current": None,
+            "queued": [],
+            "baseline_id": None,
+            "baseline_reasons": [],
+        }
+        state.update(changes)
+        self.loop.send("state", **state)
+        time.sleep(0.1)
+
+    def close(self) -> None:
+        self.loop.close()
+        self.thread.join(5)
+        assert not self.thread.is_alive(), "the companion did not stop when the loop closed the link"
+        self.client.close(linger=0)
+        self.context.term()
+
+
+@pytest.fixture
+def harness(tmp_path: Path) -> Iterator[Harness]:
+    h = Harness(tmp_path, queue_depth=2)
+    yield h
+    h.close()
+
+
+def test___evaluate___is_accepted_here_and_sent_packed_to_the_loop(harness: Harness) -> None:
+    welcome = harness.ask(Hello(id=1, client_id="c"))
+    assert isinstance(welcome, Welcome) and welcome.loop_id == "loop-id" and welcome.clock == "unpaced"
+    assert harness.frames(1)[0] == {"kind": "lease", "client_id": "c", "reason": "hello"}
+    no_baseline = harness.ask(Evaluate(id=2, eval_id="e", law=ALWAYS_ON))
+    assert isinstance(no_baseline, Rejected) and no_baseline.code is ErrorCode.NO_BASELINE
+    assert isinstance(harness.ask(Baseline(id=3, eval_id="b", window_s=0.05)), Accepted)
+    accepted = harness.ask(Evaluate(id=4, eval_id="e", law=ALWAYS_ON))
+    assert isinstance(accepted, Accepted) and accepted.queue_position == 1
+    baseline, evaluate = harness.frames(2)
+    assert baseline["kind"] == "enqueue" and baseline["seq"] == 1
+    assert baseline["job"]["job_kind"] == "baseline"
+    assert evaluate["seq"] == 2 and evaluate["job"]["eval_id"] == "e" and evaluate["job"]["request_id"] == 4
+
+
+def test___admission___reads_the_published_state_plus_jobs_sent_since(harness: Harness) -> None:
+    harness.ask(Hello(id=1, client_id="c"))
+    harness.ask(Baseline(id=2, eval_id="b", window_s=0.05))
+    harness.ask(Evaluate(id=3, eval_id="e1", law=ALWAYS_ON))
+    full = harness.ask(Evaluate(id=4, eval_id="e2", law=ALWAYS_ON))
+    assert isinstance(full, Rejected) and full.code is ErrorCode.QUEUE_FULL
+    harness.publish(state="EVALUATING", enqueued_seq=2, current=["e1", "law"], baseline_id="r1")
+    assert isinstance(harness.ask(Evaluate(id=5, eval_id="e2", law=ALWAYS_ON)), Accepted)
+    duplicate = harness.ask(Evaluate(id=6, eval_id="e1", law=ALWAYS_ON))
+    assert isinstance(duplicate, Rejected)
+    assert duplicate.code in (ErrorCode.DUPLICATE_EVAL_ID, ErrorCode.QUEUE_FULL)
+    harness.publish(state="FAULT", fault_reason="injected", enqueued_seq=3, baseline_id="r1")
+    fault = harness.ask(Evaluate(id=7, eval_id="e3", law=ALWAYS_ON))
+    assert isinstance(fault, Rejected) and fault.code is ErrorCode.FAULT and "injected" in fault.message
+
+
+def test___status___is_forwarded_with_the_companions_handling_figures(harness: Harness) -> None:
+    harness.ask(Hello(id=1, client_id="c"))
+    harness.client.send(codec.encode(StatusRequest(id=2)))
+    _lease, forward = harness.frames(2)
+    assert forward["kind"] == "forward" and codec.decode_request(forward["payload"]).type == "status"
+    assert forward["front_stats"]["hello"][2] == 1.0
+    harness.loop.send("send", identity=forward["identity"], payload=b"\x81\xa1v\x07")
+    relayed: list[bytes] = []
+    while b"\x81\xa1v\x07" not in relayed:
+        assert harness.client.poll(5000), f"relayed so far: {relayed}"
+        relayed.append(harness.client.recv())
+
+
+def test___keep_warm___sends_nothing_to_anyone(tmp_path: Path) -> None:
+    h = Harness(tmp_path, companion_keep_warm_ms=1.0)
+    try:
+        h.ask(Hello(id=1, client_id="c"))
+        h.frames(1)
+        time.sleep(0.3)
+        assert h.loop.receive() is None, "keep-warm must not reach the loop"
+        assert not h.client.poll(0) or codec.decode_reply(h.client.recv()).type == "heartbeat"
+    finally:
+        h.close()
+
+
+def test___a_rejected_law___does_not_break_keep_warm(tmp_path: Path) -> None:
+    h = Harness(tmp_path, companion_keep_warm_ms=1.0)
+    try:
+        h.ask(Hello(id=1, client_id="c"))
+        reads_tap_14 = LawSpec(instructions=[(0, 0, 6, 1)], inputs=["s'14"])
+        rejected = h.ask(Evaluate(id=2, eval_id="x", law=reads_tap_14))
+        assert isinstance(rejected, Rejected) and rejected.code is ErrorCode.INPUT_UNAVAILABLE
+        time.sleep(0.2)
+        assert h.thread.is_alive(), "keep-warm on the rejected law must not stop the companion"
+        assert h.companion._warm_payload == h.companion._builtin_warm_payload
+        assert isinstance(h.ask(HeartbeatRequest(id=3)), HeartbeatReply)
+    finally:
+        h.close()
+
+
+def _policy_after_child_setup(tmp_path: Path, realtime: bool) -> tuple[int, bool]:
+    """Run the companion's process setup in a forked child; its (scheduling policy, SIGTERM ignored)."""
+    read_fd, write_fd = os.pipe()
+    pid = os.fork()
+    if pid == 0:
+        code = 1
+        try:
+            _child_setup(loop_config(tmp_path, realtime=True), None, realtime=realtime)
+            sigterm_ignored = signal.getsignal(signal.SIGTERM) is signal.SIG_IGN
+            os.write(write_fd, f"{os.sched_getscheduler(0)} {int(sigterm_ignored)}".encode())
+            code = 0
+        finally:
+            os._exit(code)
+    os.close(write_fd)
+    _, status = os.waitpid(pid, 0)
+    text = os.read(read_fd, 100).decode()
+    os.close(read_fd)
+    assert os.waitstatus_to_exitcode(status) == 0, text
+    policy, flag = text.split()
+    return int(policy), flag == "1"
+
+
+def test___child_setup___real_time_only_when_the_loop_asks_for_it(tmp_path: Path) -> None:
+    policy, ignores_sigterm = _policy_after_child_setup(tmp_path, realtime=False)
+    assert policy == os.SCHED_OTHER and ignores_sigterm
+    policy, _ = _policy_after_child_setup(tmp_path, realtime=True)
+    assert policy in (os.SCHED_FIFO, os.SCHED_OTHER)  # FIFO where permitted (root here), else as it was
+    if os.geteuid() == 0:
+        assert policy == os.SCHED_FIFO

@@ -1,0 +1,141 @@
+"""The loop <-> companion link: whole frames in order, a backlog instead of blocking, EOF as an error."""
+
+from __future__ import annotations
+
+import os
+import struct
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from protocol.law import LawSpec
+from protocol.messages import Baseline, Evaluate
+from rt_loop.daemon.config import LoopConfig
+from rt_loop.daemon.jobs import baseline_job, evaluate_job, job_from_frame, job_to_frame
+from rt_loop.daemon.link import Link, LinkClosedError, link_pair
+
+
+def _pair() -> tuple[Link, Link]:
+    (a_read, a_write), (b_read, b_write) = link_pair()
+    return Link(a_read, a_write), Link(b_read, b_write)
+
+
+def _drain(receiver: Link, sender: Link, want: int) -> list[dict[str, object]]:
+    frames: list[dict[str, object]] = []
+    for _ in range(100_000):
+        sender.flush()
+        frame = receiver.receive()
+        if frame is not None:
+            frames.append(frame)
+            if len(frames) == want:
+                return frames
+    raise AssertionError(f"only {len(frames)} of {want} frames arrived")
+
+
+scalars = st.none() | st.booleans() | st.integers(-(2**63), 2**63 - 1) | st.text(max_size=20)
+values = st.recursive(
+    scalars | st.binary(max_size=64),
+    lambda inner: st.lists(inner, max_size=4),
+    max_leaves=12,
+)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.dictionaries(st.text(min_size=1, max_size=8), values, max_size=5), min_size=1, max_size=8))
+def test___frames___arrive_whole_and_in_order(bodies: list[dict[str, object]]) -> None:
+    loop, companion = _pair()
+    try:
+        for body in bodies:
+            loop.send("x", **{k: v for k, v in body.items() if k != "kind"})
+        got = _drain(companion, loop, len(bodies))
+        assert [{k: v for k, v in frame.items() if k != "kind"} for frame in got] == [
+            {k: v for k, v in body.items() if k != "kind"} for body in bodies
+        ]
+        assert all(frame["kind"] == "x" for frame in got)
+    finally:
+        loop.close()
+        companion.close()
+
+
+def test___more_than_the_pipe_holds___is_kept_in_the_backlog_not_blocking() -> None:
+    loop, companion = _pair()
+    try:
+        big = b"\x07" * (3 << 20)
+        loop.send("big", payload=big)
+        loop.send("after", n=1)
+        assert loop.pending_bytes > 0, "a 3 MiB frame cannot fit a pipe at once"
+        first, second = _drain(companion, loop, 2)
+        assert first["payload"] == big and second == {"kind": "after", "n": 1}
+        assert loop.pending_bytes == 0
+    finally:
+        loop.close()
+        companion.close()
+
+
+def test___peer_gone___frames_already_sent_still_arrive_then_link_closed() -> None:
+    loop, companion = _pair()
+    loop.send("last", n=7)
+    loop.close()
+    try:
+        assert companion.receive() == {"kind": "last", "n": 7}
+        with pytest.raises(LinkClosedError, match="closed"):
+            companion.receive()
+        companion.send("into the void", n=1)
+        assert companion.peer_gone
+    finally:
+        companion.close()
+
+
+def test___garbage_length___is_refused_as_not_an_lgpc_peer() -> None:
+    read_fd, write_fd = os.pipe()
+    other_read, other_write = os.pipe()
+    link = Link(read_fd, other_write)
+    try:
+        os.write(write_fd, struct.pack("<I", 0xFFFFFFFF) + b"junk")
+        with pytest.raises(LinkClosedError, match="not an lgpc process"):
+            link.receive()
+    finally:
+        link.close()
+        os.close(write_fd)
+        os.close(other_read)
+
+
+def test___jobs___survive_the_link_exactly(tmp_path: object) -> None:
+    config = LoopConfig(min_baseline_window_s=0.05, window_s=0.5)
+    law = LawSpec(instructions=[(0, 1, 0, 3), (3, 4, 2, 3)], constants=[0.25], inputs=["s'1", "s'2", "h7"])
+    replay = np.array([[1, 0, 1, 0], [0, 1, 0, 1]] * 5, dtype=np.uint8)
+    jobs = [
+        evaluate_job(Evaluate(id=1, eval_id="law", law=law, record_trace=True), config, 2000),
+        evaluate_job(Evaluate(id="r", eval_id="replay", replay=replay.tobytes()), config, 2000),
+        baseline_job(Baseline(id=None, eval_id="b", window_s=0.05), config, 2000),
+    ]
+    loop, companion = _pair()
+    try:
+        for job in jobs:
+            companion.send("enqueue", job=job_to_frame(job))
+        frames = _drain(loop, companion, len(jobs))
+    finally:
+        loop.close()
+        companion.close()
+    for job, frame in zip(jobs, frames, strict=True):
+        back = job_from_frame(frame["job"])  # type: ignore[arg-type]
+        assert (back.kind, back.eval_id, back.request_id, back.law_hash) == (
+            job.kind,
+            job.eval_id,
+            job.request_id,
+            job.law_hash,
+        )
+        assert (back.settle_ticks, back.window_ticks, back.record_trace, back.unforced_ticks) == (
+            job.settle_ticks,
+            job.window_ticks,
+            job.record_trace,
+            job.unforced_ticks,
+        )
+        assert np.array_equal(back.compiled.law_i, job.compiled.law_i)
+        assert back.compiled.law_f.tobytes() == job.compiled.law_f.tobytes()
+        assert back.compiled.law_i.flags.writeable and back.compiled.law_i.dtype == np.int32
+        assert (back.replay is None) == (job.replay is None)
+        if job.replay is not None:
+            assert back.replay is not None and np.array_equal(back.replay, job.replay)
