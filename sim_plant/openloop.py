@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from protocol.timeline import PhaseTicks, seconds_to_ticks
 from sim_plant import layout as L
 from sim_plant._jit import keep_alive, plant_jit
 from sim_plant.config import N_EDGES, N_TAPS, PlantConfig
@@ -177,10 +178,8 @@ class WindowMeans:
 
 
 def seconds_to_samples(seconds: float, config: PlantConfig) -> int:
-    """Whole samples in ``seconds`` (rounded), refusing negative durations."""
-    if seconds < 0:
-        raise ValueError(f"duration {seconds} s is negative")
-    return round(seconds / config.dt_s)
+    """Whole samples in ``seconds`` at the plant's rate (the one rule of protocol.timeline)."""
+    return seconds_to_ticks(seconds, config.sample_rate_hz)
 
 
 def evaluate_pattern(
@@ -198,9 +197,7 @@ def evaluate_pattern(
     multi = bool((array != array[:, :1]).any()) if multi_input is None else multi_input
     if not multi and (array != array[:, :1]).any():
         raise ValueError("the pattern drives edges differently; evaluate it with multi_input=True")
-    n_window = seconds_to_samples(window_s, cfg)
-    if n_window <= 0:
-        raise ValueError(f"window_s = {window_s}; the window needs at least one sample")
+    phases = PhaseTicks.from_seconds(rest_s, settle_s, window_s, cfg.sample_rate_hz)
     a = new_arrays(cfg, seed, multi)
     acc = np.zeros(N_ACC, dtype=np.float64)
     run_pattern(
@@ -211,9 +208,9 @@ def evaluate_pattern(
         a.xi,
         a.rng,
         array,
-        seconds_to_samples(rest_s, cfg),
-        seconds_to_samples(settle_s, cfg),
-        n_window,
+        phases.rest,
+        phases.settle,
+        phases.window,
         acc,
     )
     ticks = acc[A_TICKS]

@@ -1,6 +1,6 @@
 """Unpaced evaluation: the tick kernel and the simulated plant in one numba loop, no Python per tick.
 
-Timeline (ARCHITECTURE.md, "Evaluations and the cost"), from the plant's initial state:
+Timeline (protocol.timeline; ARCHITECTURE.md, "Evaluations and the cost"), from the plant's initial state:
 rest (valves OFF, the OFF law ticking so the moving averages fill) -> the law runs, k = 0
 at its first sample -> settle (excluded from J) -> window (J accumulated) -> the law stops:
 OFF through the guard (the OFF law runs until every line is OFF). The command the kernel
@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 
 from protocol.law import LawSpec
 from protocol.results import EvaluationResult, TimingStats
+from protocol.timeline import PhaseTicks, seconds_to_ticks
 from protocol.version import SOFTWARE_VERSION
 from rt_loop.law._jit import kernel_jit, kernel_jit_inline
 from rt_loop.law.compile import OFF_LAW, CompiledLaw, compile_law
@@ -215,12 +216,6 @@ def _evaluate(
     )
 
 
-def _samples(seconds: float, config: PlantConfig, name: str) -> int:
-    if not seconds >= 0:
-        raise ValueError(f"{name} = {seconds}; it must be >= 0 s")
-    return round(seconds / config.dt_s)
-
-
 def _run(
     law: CompiledLaw,
     seed: int,
@@ -231,11 +226,8 @@ def _run(
     record_trace: bool,
     trace_window_samples: int | None = None,
 ) -> tuple[NDArray[np.float64], WindowStats, BatchTrace | None, int, int, float]:
-    n_rest = _samples(rest_s, config, "rest_s")
-    n_settle = _samples(settle_s, config, "settle_s")
-    n_window = _samples(window_s, config, "window_s")
-    if n_window <= 0:
-        raise ValueError(f"window_s = {window_s}; the window needs at least one sample")
+    phases = PhaseTicks.from_seconds(rest_s, settle_s, window_s, config.sample_rate_hz)
+    n_rest, n_settle, n_window = phases.rest, phases.settle, phases.window
     arrays = new_arrays(config, seed, law.n_outputs == N_EDGES)
     state = new_state()
     bacc = np.zeros(N_BACC, dtype=np.float64)
@@ -246,7 +238,7 @@ def _run(
         assert trace_window_samples is not None
         if trace_window_samples <= 0:
             raise ValueError(f"trace_window_samples = {trace_window_samples}; give a positive number")
-        trace_first = n_rest + n_settle
+        trace_first = phases.window_start
         n_total = min(trace_window_samples, n_window)
     cp_trace = np.zeros((n_total, N_TAPS), dtype=np.float64)
     line_trace = np.zeros((n_total, N_EDGES), dtype=np.uint8)
@@ -281,16 +273,16 @@ def _run(
             cp=cp_trace, lines=line_trace, diag=diag_trace, law_start=0, window_start=0, window_end=n_total
         )
     elif record_trace:
-        used = n_rest + n_settle + n_window + int(bacc[B_STOP_TICKS])
+        used = phases.window_end + int(bacc[B_STOP_TICKS])
         trace = BatchTrace(
             cp=cp_trace[:used],
             lines=line_trace[:used],
             diag=diag_trace[:used],
-            law_start=n_rest,
-            window_start=n_rest + n_settle,
-            window_end=n_rest + n_settle + n_window,
+            law_start=phases.law_start,
+            window_start=phases.window_start,
+            window_end=phases.window_end,
         )
-    return bacc, window_stats(state), trace, n_rest + n_settle, n_window, wall_s
+    return bacc, window_stats(state), trace, phases.window_start, n_window, wall_s
 
 
 def _result(
@@ -430,5 +422,5 @@ def unforced_trace(
         raise ValueError(f"n_samples = {n_samples}; give a non-negative number of samples")
     config = plant_config if plant_config is not None else PlantConfig()
     plant = Plant(config, seed=seed)
-    plant.run_unforced(_samples(warmup_s, config, "warmup_s"))
+    plant.run_unforced(seconds_to_ticks(warmup_s, config.sample_rate_hz, "warmup_s"))
     return plant.run_unforced(n_samples).cp
