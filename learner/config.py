@@ -289,24 +289,40 @@ class CampaignConfig(_Section):
 
 def _first_line(exc: BaseException) -> str:
     if isinstance(exc, ValidationError):
-        return format_validation_error(exc, prefix="plant.overrides")
+        return format_validation_error(exc, prefix="plant.overrides", unknown_hint=PLANT_KEYS_HINT)
     return str(exc).splitlines()[0] if str(exc) else type(exc).__name__
 
 
-def format_validation_error(exc: ValidationError, prefix: str = "") -> str:
-    """One line per problem: ``section.key: what is wrong`` (unknown keys named as such)."""
-    lines = []
+CAMPAIGN_KEYS_HINT = "`lgpc config --preset NAME` lists every key"
+PLANT_KEYS_HINT = "`lgpc config --plant` lists every plant key with its unit"
+
+
+def format_validation_error(
+    exc: ValidationError, prefix: str = "", separator: str = ".", unknown_hint: str = CAMPAIGN_KEYS_HINT
+) -> str:
+    """One line for any pydantic error: ``section.key: what is wrong (got VALUE)``, problems joined by ``; ``.
+
+    Unknown keys are named as such with where to find the right ones; no pydantic URL or dump.
+    """
+    problems = []
     for error in exc.errors():
         location = ".".join(str(part) for part in error["loc"] if part != "__root__")
         if prefix:
-            location = f"{prefix}.{location}" if location else prefix
-        message = error["msg"]
-        if error["type"] == "extra_forbidden":
-            message = "unknown key (check the spelling; `lgpc config --preset NAME` lists every key)"
-        elif message.startswith("Value error, "):
-            message = message[len("Value error, ") :]
-        lines.append(f"{location or 'config'}: {message}")
-    return "\n".join(lines)
+            location = f"{prefix}{separator}{location}" if location else prefix
+        message = str(error["msg"])
+        kind = error["type"]
+        if kind == "extra_forbidden":
+            message = f"unknown key; check the spelling ({unknown_hint})"
+        elif kind == "missing":
+            message = "missing; add this key"
+        else:
+            if message.startswith("Value error, "):
+                message = message[len("Value error, ") :]
+            given = error.get("input")
+            if isinstance(given, bool | int | float | str) and kind != "value_error":
+                message = f"{message} (got {given!r})"
+        problems.append(f"{location or 'config'}: {message}")
+    return "; ".join(problems)
 
 
 def merge_tables(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
@@ -325,7 +341,7 @@ def validate_config(data: dict[str, Any], source: str = "config") -> CampaignCon
     try:
         return CampaignConfig.model_validate(data)
     except ValidationError as exc:
-        raise ConfigError(f"{source} is invalid:\n{format_validation_error(exc)}") from None
+        raise ConfigError(f"{source} is invalid: {format_validation_error(exc)}") from None
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
@@ -340,22 +356,6 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"config file {str(file)!r} is not valid TOML: {exc}") from None
     except OSError as exc:
         raise ConfigError(f"cannot read config file {str(file)!r}: {exc.strerror}") from None
-
-
-def load_config(path: str | Path | None = None, preset: str | None = None) -> CampaignConfig:
-    """A preset's defaults, overridden by a TOML file (which may itself name the preset)."""
-    from learner.presets import preset_data
-
-    data: dict[str, Any] = read_toml(path) if path is not None else {}
-    named = data.get("preset")
-    if preset is not None and named is not None and str(named).lower() != preset.lower():
-        raise ConfigError(f"--preset {preset} conflicts with preset = {named!r} in {path}; give one of them")
-    name = preset or named
-    if name is None and path is None:
-        raise ConfigError("give --preset NAME or --config FILE")
-    base = preset_data(str(name)) if name is not None else {}
-    source = f"config file {str(path)!r}" if path is not None else f"preset {name}"
-    return validate_config(merge_tables(base, data), source)
 
 
 def toml_dumps(data: dict[str, Any]) -> str:

@@ -23,7 +23,7 @@ def run_demo(
     progress: bool = True,
 ) -> int:
     """Run the demo; return 0 when the loop stopped cleanly."""
-    from learner._commands import _print_best
+    from learner.cli.common import print_best
     from learner.config import merge_tables, validate_config
     from learner.engine import Campaign
     from learner.errors import ConfigError
@@ -88,7 +88,7 @@ def run_demo(
                     f"campaign: {result.generations} generations, {result.evaluations} evaluations "
                     f"through the loop in {time.monotonic() - started:.0f} s ({result.stop_reason})"
                 )
-                _print_best(best_laws(campaign_store, 5), reference.mean_j)
+                print_best(best_laws(campaign_store, 5), reference.mean_j)
                 print(
                     f"J* = {reference.mean_j:.4f}: best law J - J* = "
                     f"{result.best_cost - reference.mean_j:+.4f}"

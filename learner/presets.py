@@ -6,8 +6,10 @@ bounds are the paper's 5..30 except where it says otherwise (SIMO: 20..50).
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
+from learner.config import CampaignConfig, merge_tables, read_toml, toml_dumps, validate_config
 from learner.errors import ConfigError
 
 HARMONICS = [f"h{j}" for j in range(1, 10)]
@@ -126,17 +128,13 @@ def preset_data(name: str) -> dict[str, Any]:
     return data
 
 
-def preset_config(name: str) -> Any:
+def preset_config(name: str) -> CampaignConfig:
     """The preset as a validated CampaignConfig."""
-    from learner.config import validate_config
-
     return validate_config(preset_data(name), f"preset {name}")
 
 
 def preset_toml(name: str) -> str:
     """The full default TOML of a preset: every key with its value."""
-    from learner.config import toml_dumps
-
     config = preset_config(name)
     header = (
         f"# lgpc campaign configuration, preset {config.preset}\n"
@@ -144,3 +142,17 @@ def preset_toml(name: str) -> str:
         "# Every key is listed with its default; unknown keys are errors. See docs/campaign.md.\n\n"
     )
     return header + toml_dumps(config.model_dump(mode="json"))
+
+
+def load_config(path: str | Path | None = None, preset: str | None = None) -> CampaignConfig:
+    """A preset's defaults, overridden by a TOML file (which may itself name the preset)."""
+    data: dict[str, Any] = read_toml(path) if path is not None else {}
+    named = data.get("preset")
+    if preset is not None and named is not None and str(named).lower() != preset.lower():
+        raise ConfigError(f"--preset {preset} conflicts with preset = {named!r} in {path}; give one of them")
+    name = preset or named
+    if name is None and path is None:
+        raise ConfigError("give --preset NAME or --config FILE")
+    base = preset_data(str(name)) if name is not None else {}
+    source = f"config file {str(path)!r}" if path is not None else f"preset {name}"
+    return validate_config(merge_tables(base, data), source)

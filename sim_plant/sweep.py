@@ -1,4 +1,4 @@
-"""The periodic-forcing reference (SIPF) on the simulated plant: the ``lgpc sweep`` command.
+"""The periodic-forcing reference (SIPF) on the simulated plant (``lgpc sweep`` runs it).
 
 Every case is an exact command sequence (``PeriodicCase``: period N samples, n ON), with
 at least 2 samples ON and 2 OFF so that the loop's 1 ms guard passes it unchanged. Each
@@ -10,10 +10,8 @@ forced, J = mean Cp / -C_b0), the one the reference table of sim_plant_model.md 
 
 from __future__ import annotations
 
-import argparse
 import csv
 import math
-import sys
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
@@ -22,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim_plant.config import PlantCatalog, PlantConfig
+from sim_plant.config import PlantConfig
 from sim_plant.energetics import energetics
 from sim_plant.openloop import GUARD_MIN_SAMPLES, OFF_PATTERN, PeriodicCase, evaluate_pattern
 
@@ -265,126 +263,3 @@ def write_per_seed_csv(rows: Sequence[SweepRow], path: str | Path) -> None:
                         f"{base:.6f}",
                     ]
                 )
-
-
-def _parse_duties(text: str | None) -> list[float] | None:
-    if text is None:
-        return None
-    values = [float(v) for v in text.split(",") if v.strip()]
-    duties = [v / 100.0 if v > 1.0 else v for v in values]
-    for d in duties:
-        if not 0 < d < 1:
-            raise argparse.ArgumentTypeError(f"duty {d} is not in (0, 1) (or 0..100 %)")
-    return duties
-
-
-def build_parser() -> argparse.ArgumentParser:
-    """The ``lgpc sweep`` options."""
-    parser = argparse.ArgumentParser(
-        prog="lgpc sweep",
-        description="Periodic-forcing reference on the simulated plant: J and C_mu per (St_H, duty).",
-    )
-    parser.add_argument(
-        "--cases",
-        choices=("paper", "all"),
-        default="paper",
-        help="the paper's 27 cases, or every whole-sample pair in the St_H range",
-    )
-    parser.add_argument("--st-min", type=float, default=0.2, help="lowest St_H (--cases all)")
-    parser.add_argument("--st-max", type=float, default=10.0, help="highest St_H (--cases all)")
-    parser.add_argument(
-        "--duties", default=None, help="comma-separated duties to keep (--cases all), e.g. 25,30,33.3,40,50"
-    )
-    parser.add_argument("--seeds", type=int, default=4, help="number of seeds (0, 1, ..., n-1)")
-    parser.add_argument("--first-seed", type=int, default=0)
-    parser.add_argument("--protocol", choices=("timeline", "reference"), default="timeline")
-    parser.add_argument("--rest-s", type=float, default=1.0)
-    parser.add_argument("--settle-s", type=float, default=0.5)
-    parser.add_argument("--window-s", type=float, default=10.0)
-    parser.add_argument("--baseline-window-s", type=float, default=10.0)
-    parser.add_argument("--plant-config", type=Path, default=None, help="TOML file with a [plant] table")
-    parser.add_argument("--variant", default="default", help="named plant variant")
-    parser.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="NAME=VALUE",
-        help="override one plant parameter (repeatable), e.g. --set ps_bar=3.0",
-    )
-    parser.add_argument("--csv", type=Path, default=Path("sweep.csv"))
-    parser.add_argument("--per-seed-csv", type=Path, default=None)
-    parser.add_argument("--figure", type=Path, default=None, help="PNG of J and C_mu against St_H by duty")
-    parser.add_argument("--workers", type=int, default=1)
-    return parser
-
-
-def _overrides(items: Sequence[str]) -> dict[str, object]:
-    out: dict[str, object] = {}
-    for item in items:
-        name, sep, value = item.partition("=")
-        if not sep or not name.strip():
-            raise ValueError(f"--set {item!r}: use NAME=VALUE, e.g. --set ps_bar=3.0")
-        text = value.strip()
-        parsed: object
-        if text.lower() in ("true", "false"):
-            parsed = text.lower() == "true"
-        else:
-            try:
-                parsed = int(text)
-            except ValueError:
-                try:
-                    parsed = float(text)
-                except ValueError:
-                    parsed = text
-        out[name.strip()] = parsed
-    return out
-
-
-def run_sweep_cli(args: Sequence[str] | None = None) -> int:
-    """Entry of ``lgpc sweep``: parse ``args`` (argv without the program), run, write CSV (and PNG)."""
-    parser = build_parser()
-    ns = parser.parse_args(list(args) if args is not None else sys.argv[1:])
-    try:
-        catalog = PlantCatalog() if ns.plant_config is None else PlantCatalog.from_toml(ns.plant_config)
-        config = catalog.resolve(ns.variant)
-        if ns.set:
-            config = config.with_overrides(**_overrides(ns.set))
-        if ns.seeds < 1:
-            raise ValueError(f"--seeds {ns.seeds}: give at least 1")
-        settings = SweepSettings(
-            seeds=tuple(range(ns.first_seed, ns.first_seed + ns.seeds)),
-            protocol=ns.protocol,
-            rest_s=ns.rest_s,
-            settle_s=ns.settle_s,
-            window_s=ns.window_s,
-            baseline_window_s=ns.baseline_window_s,
-        )
-        if ns.cases == "paper":
-            cases = paper_cases()
-        else:
-            cases = all_cases(ns.st_min, ns.st_max, _parse_duties(ns.duties), config=config)
-        if not cases:
-            raise ValueError("no case matches the St_H range and duties given")
-    except (ValueError, KeyError, OSError) as exc:
-        print(f"lgpc sweep: error: {exc}", file=sys.stderr)
-        return 2
-    rows = run_sweep(cases, settings, config, workers=ns.workers)
-    write_csv(rows, ns.csv, config)
-    if ns.per_seed_csv is not None:
-        write_per_seed_csv(rows, ns.per_seed_csv)
-    best = best_row(rows)
-    for row in rows:
-        print(
-            f"{row.label():60s} J = {row.j_mean:.3f} +- {row.j_std:.3f}   C_mu = {1e3 * row.c_mu_mean:.2f}e-3"
-        )
-    print(
-        f"best: {best.label()}: J = {best.j_mean:.3f} +- {best.j_std:.3f}, "
-        f"C_mu = {1e3 * best.c_mu_mean:.2f}e-3 ({len(settings.seeds)} seeds, protocol {settings.protocol})"
-    )
-    print(f"wrote {ns.csv}")
-    if ns.figure is not None:
-        from sim_plant.sweep_figure import plot_sweep
-
-        plot_sweep(rows, ns.figure)
-        print(f"wrote {ns.figure}")
-    return 0

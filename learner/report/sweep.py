@@ -4,13 +4,19 @@ from __future__ import annotations
 
 import csv
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from learner.errors import StoreError
+
+if TYPE_CHECKING:
+    from sim_plant.config import PlantConfig
+    from sim_plant.sweep import SweepRow
 
 REQUIRED_COLUMNS = (
     "period_samples",
@@ -99,3 +105,28 @@ def read_sweep(path: str | Path) -> list[SweepCase]:
 def best_case(cases: list[SweepCase]) -> SweepCase:
     """The periodic forcing of lowest mean J: the reference J*."""
     return min(cases, key=lambda c: c.j_mean)
+
+
+def cases_from_rows(rows: Sequence[SweepRow], config: PlantConfig) -> list[SweepCase]:
+    """The report's cases from fresh sweep rows (as if their CSV had been read back)."""
+    from sim_plant.energetics import energetics
+
+    cases = []
+    for row in rows:
+        e = energetics(config, row.j_mean, row.c_mu_mean / config.jet_area_ratio, float(np.mean(row.v3)))
+        cases.append(
+            SweepCase(
+                row.case.period,
+                row.case.n_on,
+                row.st_h,
+                row.case.duty,
+                row.j_mean,
+                row.j_std,
+                row.c_mu_mean,
+                row.c_mu_std,
+                e.get("drag_coefficient"),
+                e.get("actuation_efficiency"),
+                e.get("power_saving"),
+            )
+        )
+    return cases

@@ -8,9 +8,9 @@ from typing import Any
 
 import pytest
 
-from learner.config import CampaignConfig, load_config, toml_dumps, validate_config
+from learner.config import CampaignConfig, toml_dumps, validate_config
 from learner.errors import ConfigError
-from learner.presets import preset_config, preset_data, preset_names, preset_toml
+from learner.presets import load_config, preset_config, preset_data, preset_names, preset_toml
 from protocol.law import OPERATOR_NAMES
 
 

@@ -1,4 +1,4 @@
-"""The periodic-forcing sweep: case grids, evaluation, CSV, the CLI and its figure."""
+"""The periodic-forcing sweep: case grids, evaluation, CSV (its CLI: tests/unit/learner/test_cli_sweep.py)."""
 
 from __future__ import annotations
 
@@ -16,7 +16,6 @@ from sim_plant.sweep import (
     best_row,
     paper_cases,
     run_sweep,
-    run_sweep_cli,
     write_csv,
     write_per_seed_csv,
 )
@@ -79,59 +78,6 @@ def test___settings___are_validated() -> None:
         SweepSettings(seeds=())
     with pytest.raises(ValueError, match="workers"):
         run_sweep([PeriodicCase(6, 2)], QUICK, workers=0)
-
-
-def test___cli___writes_csv_and_figure(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    out_csv, png = tmp_path / "sweep.csv", tmp_path / "sweep.png"
-    code = run_sweep_cli(
-        [
-            "--cases",
-            "all",
-            "--st-min",
-            "6",
-            "--st-max",
-            "8",
-            "--seeds",
-            "1",
-            "--rest-s",
-            "0.1",
-            "--settle-s",
-            "0",
-            "--window-s",
-            "0.3",
-            "--baseline-window-s",
-            "0.3",
-            "--csv",
-            str(out_csv),
-            "--figure",
-            str(png),
-            "--set",
-            "ps_bar=4.5",
-        ]
-    )
-    assert code == 0
-    printed = capsys.readouterr().out
-    assert "best: St_H" in printed
-    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    with open(out_csv) as handle:
-        assert len(list(csv.DictReader(handle))) == 3 + 2
-
-
-@pytest.mark.parametrize(
-    ("argv", "message"),
-    [
-        (["--seeds", "0"], "at least 1"),
-        (["--variant", "nope"], "unknown plant variant"),
-        (["--set", "nonsense"], "NAME=VALUE"),
-        (["--set", "tau_c_s=-1"], "greater than 0"),
-        (["--cases", "all", "--st-min", "3", "--st-max", "1"], "empty"),
-    ],
-)
-def test___cli___bad_arguments_exit_2_with_a_message(
-    argv: list[str], message: str, capsys: pytest.CaptureFixture[str], tmp_path: Path
-) -> None:
-    assert run_sweep_cli([*argv, "--csv", str(tmp_path / "x.csv")]) == 2
-    assert message in capsys.readouterr().err
 
 
 def test___importing_the_sweep___does_not_load_matplotlib() -> None:

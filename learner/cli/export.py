@@ -1,0 +1,25 @@
+"""``lgpc export``: evaluations, individuals and rankings as CSV, laws as JSON."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+
+def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """The ``export`` subcommand and its options."""
+    parser: argparse.ArgumentParser = subparsers.add_parser(
+        "export", help="write evaluations/individuals/rankings CSV and laws JSON"
+    )
+    parser.add_argument("campaign", metavar="CAMPAIGN", help="the campaign's store file")
+    parser.add_argument("--out", required=True, metavar="DIR")
+    return parser
+
+
+def run(args: argparse.Namespace) -> int:
+    """Write the files; print each one's path."""
+    from learner.export import export_campaign
+
+    for name, path in export_campaign(args.campaign, args.out).items():
+        print(f"{name}: {path}")
+    return 0

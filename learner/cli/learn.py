@@ -1,0 +1,41 @@
+"""``lgpc learn``: run or resume a campaign against one or several loop processes."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from learner.cli.common import add_config_options, add_store_options, resolve_campaign, run_campaign
+
+
+def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """The ``learn`` subcommand and its options."""
+    parser: argparse.ArgumentParser = subparsers.add_parser(
+        "learn", help="run or resume a campaign against one or several loops"
+    )
+    parser.add_argument(
+        "--loop",
+        action="append",
+        required=True,
+        metavar="tcp://HOST:PORT",
+        help="a loop process to evaluate on (repeat for several rigs)",
+    )
+    add_config_options(parser)
+    parser.add_argument(
+        "--connect-timeout",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="seconds to wait for each loop's welcome",
+    )
+    add_store_options(parser)
+    return parser
+
+
+def run(args: argparse.Namespace) -> int:
+    """Evaluate on the loops of ``--loop``."""
+    config, seed = resolve_campaign(args)
+    from learner.evaluators.loop import LoopEvaluator
+
+    evaluator = LoopEvaluator(args.loop, connect_timeout_s=args.connect_timeout)
+    return run_campaign(args, config, seed, evaluator)
