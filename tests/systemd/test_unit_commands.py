@@ -17,7 +17,7 @@ import pytest
 
 from learner.cli import LOOP_COMMANDS
 from learner.cli.app import build_parser
-from rt_loop.__main__ import _parser as loop_parser
+from rt_loop.daemon.main import _parser as loop_parser
 
 REPO = Path(__file__).resolve().parents[2]
 SYSTEMD = REPO / "systemd"
