@@ -88,7 +88,8 @@ def build_parser() -> argparse.ArgumentParser:
     status.add_argument("--top", type=int, default=5)
 
     sub.add_parser(
-        "sweep", help="the periodic-forcing reference (SIPF) on the simulated plant (lgpc sweep --help)",
+        "sweep",
+        help="the periodic-forcing reference (SIPF) on the simulated plant (lgpc sweep --help)",
         add_help=False,
     )
     sub.add_parser("loop", help="the 2 kHz loop process (see lgpc loop --help)", add_help=False)
@@ -98,7 +99,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _config_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "--preset", metavar="NAME", help="SIPF, SIMFF, SIMO, SISO, generalized, MIMFF, MIMO, MISO"
+        "--preset",
+        metavar="NAME",
+        help="SIPF, SIMFF, SIMO, SISO, MIMFF, MIMO, MISO, SIMO+h*, SISO+h*, MIMO+h* (generalized = SIMO+h*)",
     )
     parser.add_argument(
         "--config", metavar="FILE", help="TOML overriding the preset (lgpc config --preset NAME)"

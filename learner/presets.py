@@ -1,5 +1,7 @@
 """Presets for the input classes of the paper's figure "Synthesis", each with its own bounds.
 
+``generalized`` is the paper's generalized non-autonomous control (section 6.3): SIMO+h*.
+
 A preset is a plain TOML table; a config file overrides any part of it. Instruction
 bounds are the paper's 5..30 except where it says otherwise (SIMO: 20..50).
 """
@@ -13,6 +15,8 @@ from learner.errors import ConfigError
 HARMONICS = [f"h{j}" for j in range(1, 10)]
 FLUCTUATIONS = [f"s'{i}" for i in range(1, 13)]
 MORLET_S4 = [f"shat4_{k}" for k in range(1, 6)] + ["sbar4", "s'4"]
+H_STAR = "h7"
+"""h* = sin(2 pi f* t), f* the frequency of the optimal SIPF b* (St_H 6.6: h7, paper section 6.3)."""
 
 BEST_SIMFF = "h5/h8 - 0.622"
 BEST_SIMO = "tanh(tanh(s'4)) - 0.1"
@@ -60,17 +64,6 @@ _PRESETS: dict[str, tuple[str, Any]] = {
             "laws": {"inputs": MORLET_S4},
         },
     ),
-    "GENERALIZED": (
-        "generalized",
-        lambda: {
-            "description": "generalized non-autonomous SIMO: s'1..s'12 and h1..h9 (paper section 6.3)",
-            "laws": {
-                "inputs": FLUCTUATIONS + HARMONICS,
-                "min_instructions": 20,
-                "max_instructions": 50,
-            },
-        },
-    ),
     "MIMFF": (
         "MIMFF",
         lambda: {
@@ -102,7 +95,24 @@ _PRESETS: dict[str, tuple[str, Any]] = {
             "seeding": {"expressions": [{"expression": BEST_SISO}]},
         },
     ),
+    "SIMO+H*": ("SIMO+h*", lambda: _with_h_star("SIMO", "SIMO+h*: the fluctuations s'1..s'12 and h*")),
+    "SISO+H*": (
+        "SISO+h*",
+        lambda: _with_h_star("SISO", "SISO+h*: the Morlet-filtered s4, sbar4, s'4 and h*"),
+    ),
+    "MIMO+H*": ("MIMO+h*", lambda: _with_h_star("MIMO", "MIMO+h*: four edges from s'1..s'12 and h*")),
 }
+
+_ALIASES = {"GENERALIZED": "SIMO+H*"}
+"""The paper's "generalized non-autonomous control" b = K(s, t) is the sensors plus h* (section 6.3)."""
+
+
+def _with_h_star(base: str, title: str) -> dict[str, Any]:
+    """A feedback class with h* as a supplementary input (paper section 6.3, figure "Synthesis" d, f)."""
+    data: dict[str, Any] = _PRESETS[base][1]()
+    data["laws"]["inputs"] = [*data["laws"]["inputs"], H_STAR]
+    data["description"] = f"{title} (h* = {H_STAR}, St_H 6.6; generalized non-autonomous, paper section 6.3)"
+    return data
 
 
 def preset_names() -> list[str]:
@@ -112,7 +122,8 @@ def preset_names() -> list[str]:
 
 def canonical_name(name: str) -> str:
     """The canonical spelling of a preset name (case-insensitive); ConfigError when unknown."""
-    entry = _PRESETS.get(name.strip().upper())
+    key = name.strip().upper().replace("HSTAR", "H*")
+    entry = _PRESETS.get(_ALIASES.get(key, key))
     if entry is None:
         raise ConfigError(f"unknown preset {name!r}; use one of {', '.join(preset_names())}")
     return entry[0]
