@@ -27,6 +27,11 @@ SIMPLIFY_MAX_NODES = 25
 """Outputs at most this large go through ``sympy.simplify`` (larger ones can take minutes)."""
 SYMPY_MAX_NODES = 400
 """Laws larger than this are displayed without sympy: the exact form with rounded constants."""
+CANCELLED_NOTE = (
+    "  [simplification cancelled a division (x/x -> 1): the law computes 0/0 = NaN where x = 0, "
+    "which holds the command]"
+)
+"""Shown after a simplified form whose algebra removed a division the kernel performs."""
 
 NumberFormat = Callable[[float], str]
 
@@ -53,8 +58,9 @@ def simplified_expression(
     sympy canonicalises every output, ``sympy.simplify`` (keeping the result only if it is
     no longer) those of at most ``simplify_max_nodes`` nodes, and constants are rounded to
     ``digits`` significant digits. sympy
-    turns x/x into 1, so NaN cases vanish here. A law whose inlined trees exceed
-    ``sympy_max_nodes`` is shown as the exact form with rounded constants instead.
+    turns x/x into 1, so NaN cases vanish here: such a form ends with CANCELLED_NOTE. A law
+    whose inlined trees exceed ``sympy_max_nodes`` is shown as the exact form with rounded
+    constants instead.
     """
     dag = law_dag(law)
     number = _display_number(digits)
@@ -64,17 +70,36 @@ def simplified_expression(
     sizes = dag.tree_sizes()
     printer = _printer_class()(number)
     exprs = _sympy_nodes(dag, law)
+    cancelled = _cancels_a_division(dag, exprs)
     outputs = []
     for root in dag.roots:
         expr = exprs[root]
         if sizes[root] <= simplify_max_nodes:
-            expr = sp.simplify(expr, ratio=1.0)
+            simplified = sp.simplify(expr, ratio=1.0)
+            cancelled = cancelled or not _denominator_symbols(expr) <= _denominator_symbols(simplified)
+            expr = simplified
         expr = _round_numbers(expr, digits)
         if expr.has(sp.AccumBounds, sp.zoo, sp.nan, sp.oo):
             # sympy evaluated a non-finite case (e.g. sin(log10(0))): show the program as it runs.
             return _render(dag, law, number, "0", sympy_max_nodes)
         outputs.append(f"H({printer.doprint(expr)})")
-    return _join_outputs(outputs, [])
+    return _join_outputs(outputs, []) + (CANCELLED_NOTE if cancelled else "")
+
+
+def _cancels_a_division(dag: Dag, exprs: dict[int, Any]) -> bool:
+    """True when sympy's quotient of some ``a / b`` lost a symbol of b from its denominator (x/x -> 1)."""
+    for node, expr in exprs.items():
+        if dag.kind(node) == "op" and dag.operator(node) == "/":
+            divisor = exprs[dag.children(node)[1]]
+            if not divisor.free_symbols <= set(_sympy().denom(expr).free_symbols):
+                return True
+    return False
+
+
+def _denominator_symbols(expr: Any) -> set[Any]:
+    """Symbols of the denominator of ``expr`` written as one fraction."""
+    sp = _sympy()
+    return set(sp.denom(sp.together(expr)).free_symbols)
 
 
 def program_listing(law: LawSpec) -> list[str]:

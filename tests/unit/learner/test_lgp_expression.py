@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from learner.lgp import (
     LawShape,
@@ -11,6 +12,7 @@ from learner.lgp import (
     program_listing,
     simplified_expression,
 )
+from learner.lgp.expression import CANCELLED_NOTE
 from protocol.law import OPCODE, LawSpec
 from tests.reference import ref_harmonic_inputs, ref_outputs
 
@@ -73,7 +75,22 @@ def test___nan_cases___kept_exact_erased_only_in_display() -> None:
     assert exact_expression(law) == "H((h1 - h1)/(h1 - h1))"
     assert simplified_expression(law) == "H((h1 - h1)/(h1 - h1))"  # sympy's nan: show what runs
     law = harmonic_law([(0, 0, DIV, 9)], [])
-    assert simplified_expression(law) == "H(1)"
+    assert simplified_expression(law) == "H(1)" + CANCELLED_NOTE
+
+
+@pytest.mark.parametrize(
+    ("rows", "noted"),
+    [
+        ([(0, 0, DIV, 9), (9, 9, SIN, 9)], True),  # sin(h1/h1) -> sin(1)
+        ([(0, 1, MUL, 9), (9, 1, DIV, 9)], True),  # (h1*h2)/h2 -> h1
+        ([(4, 7, DIV, 9)], False),  # h5/h8 stays a quotient
+        ([(0, 1, ADD, 9)], False),  # no division
+    ],
+)
+def test___simplified_form___notes_a_cancelled_division_only_when_sympy_removed_one(
+    rows: list[tuple[int, int, int, int]], noted: bool
+) -> None:
+    assert simplified_expression(harmonic_law(rows, [])).endswith(CANCELLED_NOTE) is noted
 
 
 def test___four_outputs___each_named_b1_to_b4() -> None:
