@@ -140,6 +140,17 @@ class RefinementsConfig(_Section):
         description="harmonic-only laws with identical commands: record (report) or share evaluations "
         "(merge)",
     )
+    feedback_equivalence: Literal["off", "report", "merge"] = Field(
+        "report",
+        description="feedback laws with identical commands on the first unforced trace: record (report) "
+        "or share evaluations (merge)",
+    )
+    redraw_tries: int = Field(
+        50,
+        ge=0,
+        le=10_000,
+        description="generation 1: draws again a random law constant or repeating commands (0: off)",
+    )
     reevaluate_top: int = Field(5, ge=0, le=100_000)
     reevaluations: int = Field(5, ge=0, le=1000)
     max_reruns: int = Field(

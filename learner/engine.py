@@ -86,6 +86,32 @@ class GenerationReport:
     wall_s: float
     overhead_s: float
     replayed: int
+    diversity: Diversity | None = None
+
+
+@dataclass(frozen=True)
+class Diversity:
+    """Effective size of one generation: how many individuals differ in what they command."""
+
+    individuals: int
+    distinct_laws: int
+    """Distinct law hashes (effective programs)."""
+    distinct_commands: int
+    """Distinct command sequences after the settle time among the non-constant individuals
+    (open-loop laws from k = 0, feedback laws on the campaign's first unforced trace)."""
+    constant: int
+    redrawn: int = 0
+    """Generation 1 only: random laws drawn again because they were constant or repeated commands."""
+
+    def as_dict(self) -> dict[str, int]:
+        """The counts, for the store's meta table and logs."""
+        return {
+            "individuals": self.individuals,
+            "distinct_laws": self.distinct_laws,
+            "distinct_commands": self.distinct_commands,
+            "constant": self.constant,
+            "redrawn": self.redrawn,
+        }
 
 
 @dataclass
@@ -109,6 +135,8 @@ class _Memo:
     harmonic_only: bool
     actuation: str | None
     harmonic_verdict: str | None
+    commands_key: str | None
+    """Identity of the commands after settling (see Diversity); None without pre-evaluation data."""
 
 
 class Campaign:
@@ -151,6 +179,10 @@ class Campaign:
         self._baseline_idx: int | None = None
         self._trace: np.ndarray | None = None
         self._trace_idx: int | None = None
+        self._first_trace: np.ndarray | None = None
+        self._settle_samples = round(config.timeline.settle_s * SAMPLE_RATE_HZ)
+        self._judged_from = 0
+        self._redrawn = 0
         self.reports: list[GenerationReport] = []
         self.overhead_s = 0.0
 
@@ -229,6 +261,7 @@ class Campaign:
         stop: StopDecision | None = None
         try:
             self._measure_baseline(generation=0)
+            offspring = self._redraw_first_generation(offspring)
             while True:
                 started = time.perf_counter()
                 waited = self.ledger.stats.wait_s
@@ -253,6 +286,7 @@ class Campaign:
                     0.0,
                     0.0,
                     self.ledger.stats.replayed - replayed,
+                    self._diversity(generation, individuals),
                 )
                 self.reports.append(report)
                 rendering = 0.0
@@ -311,7 +345,11 @@ class Campaign:
     def _measure_baseline(self, generation: int) -> None:
         """The unforced reference (and, for pre-evaluation, its short trace); invalid ones re-run."""
         refinements = self.config.refinements
-        pre_s = refinements.pre_evaluation_s if refinements.pre_evaluation else 0.0
+        pre_s = (
+            self.config.timeline.settle_s + refinements.pre_evaluation_s
+            if refinements.pre_evaluation
+            else 0.0
+        )
         trace_s = max(self.config.traces.short_s, pre_s)
         samples = round(trace_s * SAMPLE_RATE_HZ)
         reasons: list[str] = []
@@ -347,10 +385,14 @@ class Campaign:
                 "pre-evaluation needs it "
                 "(turn refinements.pre_evaluation off, or use an evaluator that records baseline traces)"
             )
-        n = min(trace.n_samples, round(self.config.refinements.pre_evaluation_s * SAMPLE_RATE_HZ))
+        wanted = self._settle_samples + round(self.config.refinements.pre_evaluation_s * SAMPLE_RATE_HZ)
+        n = min(trace.n_samples, wanted)
         cp = np.ascontiguousarray(trace.cp_array()[:n, :N_SENSORS], dtype=np.float64)
         self._trace = cp
         self._trace_idx = outcome.index
+        self._judged_from = self._settle_samples if n > self._settle_samples else 0
+        if self._first_trace is None:
+            self._first_trace = cp
 
     def _facts(self, law: LawSpec) -> tuple[str, _Memo]:
         compiled = compile_law(law)
@@ -360,12 +402,18 @@ class Campaign:
             harmonic_only = reads_only_harmonics(compiled.inputs_read)
             actuation = None
             verdict = None
+            commands = None
+            settle = self._settle_samples
             if harmonic_only:
-                u = harmonic_commands(self.runner, compiled)
-                verdict = verdict_of(u, compiled.n_outputs).verdict
+                u = harmonic_commands(self.runner, compiled, settle)
+                verdict = verdict_of(u, compiled.n_outputs, settle).verdict
+                commands = actuation_key(u, compiled.n_outputs, settle)
                 if self.config.refinements.harmonic_equivalence != "off":
-                    actuation = actuation_key(u, compiled.n_outputs)
-            memo = _Memo(compiled, harmonic_only, actuation, verdict)
+                    actuation = commands
+            elif self._first_trace is not None:
+                u = self.runner.commands(compiled, self._first_trace)
+                commands = actuation_key(u, compiled.n_outputs, self._judged_from, prefix="cmd")
+            memo = _Memo(compiled, harmonic_only, actuation, verdict, commands)
             self._memo[law_hash] = memo
         return law_hash, memo
 
@@ -379,10 +427,68 @@ class Campaign:
         if verdict is None:
             assert self._trace is not None
             verdict = verdict_of(
-                self.runner.commands(memo.compiled, self._trace), memo.compiled.n_outputs
+                self.runner.commands(memo.compiled, self._trace), memo.compiled.n_outputs, self._judged_from
             ).verdict
             self._preeval_memo[key] = verdict
         return verdict
+
+    def _merge_key(self, law_hash: str, memo: _Memo) -> str:
+        """Whose evaluations a law shares: its own, or its actuation's (harmonic/feedback ``merge``)."""
+        refinements = self.config.refinements
+        if memo.actuation is not None and refinements.harmonic_equivalence == "merge":
+            return memo.actuation
+        if (
+            not memo.harmonic_only
+            and memo.commands_key is not None
+            and refinements.feedback_equivalence == "merge"
+        ):
+            return memo.commands_key
+        return law_hash
+
+    def _redraw_first_generation(self, offspring: list[Offspring]) -> list[Offspring]:
+        """Random laws of generation 1 drawn again (bounded) while constant or repeating commands.
+
+        Seeds are kept as given. A law is accepted when the pre-evaluation finds it varying
+        after the settle time and no earlier individual gives the same commands; after
+        ``refinements.redraw_tries`` draws the last one stays (and is penalised if constant).
+        """
+        tries = self.config.refinements.redraw_tries
+        if not self.config.refinements.pre_evaluation or tries == 0:
+            return offspring
+        seen: set[str] = set()
+        result: list[Offspring] = []
+        for law, operator, parents, origin in offspring:
+            for attempt in range(tries + 1):
+                law_hash, memo = self._facts(law)
+                fresh = memo.commands_key is None or memo.commands_key not in seen
+                varying = self._preevaluate(law_hash, memo) == "varying"
+                if operator != "random" or (fresh and varying) or attempt == tries:
+                    break
+                law = random_law(self.rng, self.shape)
+                self._redrawn += 1
+            if memo.commands_key is not None:
+                seen.add(memo.commands_key)
+            result.append((law, operator, parents, origin))
+        return result
+
+    def _diversity(self, generation: int, individuals: list[Individual]) -> Diversity:
+        """Count and record (store meta ``diversity``) the generation's effective size."""
+        keys = {
+            self._memo[ind.law_hash].commands_key or ind.law_hash
+            for ind in individuals
+            if ind.preeval not in ("constant_off", "constant_on")
+        }
+        diversity = Diversity(
+            individuals=len(individuals),
+            distinct_laws=len({ind.law_hash for ind in individuals}),
+            distinct_commands=len(keys),
+            constant=sum(1 for ind in individuals if ind.preeval in ("constant_off", "constant_on")),
+            redrawn=self._redrawn if generation == 1 else 0,
+        )
+        stored = json.loads(self.store.meta().get("diversity", "{}"))
+        stored[str(generation)] = diversity.as_dict()
+        self.store.set_meta("diversity", json.dumps(stored, sort_keys=True))
+        return diversity
 
     # ----- one generation ----------------------------------------------------------------
 
@@ -395,9 +501,7 @@ class Campaign:
         individuals: list[Individual] = []
         for position, (law, operator, parents, origin) in enumerate(offspring):
             law_hash, memo = self._facts(law)
-            merge_key = law_hash
-            if memo.actuation is not None and self.config.refinements.harmonic_equivalence == "merge":
-                merge_key = memo.actuation
+            merge_key = self._merge_key(law_hash, memo)
             individuals.append(
                 Individual(
                     position,

@@ -1,9 +1,11 @@
 """Pre-evaluation and harmonic equivalence: a law's commands computed by the one tick kernel.
 
 Pre-evaluation runs a law on the latest unforced trace: a command that never changes
-(always OFF or always ON) earns a penalty without costing rig time. Laws of harmonics
-only are open-loop, so their commands depend on the sample index alone; two of them
-whose commands agree over a common period of their harmonics are the same actuation.
+after the settle time (always OFF or always ON where J is measured) earns a penalty
+without costing rig time. Laws of harmonics only are open-loop, so their commands depend
+on the sample index alone; two of them whose commands agree after the settle time over a
+common period of their harmonics are the same actuation. Feedback laws are compared by
+their commands on the campaign's first unforced trace (after the settle time).
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from rt_loop.kernel import KernelState, new_state, run_block, warm_up
 
 _PERIODS = [int(p) for p in harmonic_periods()]
 EQUIVALENCE_SAMPLES = 2 * reduce(math.lcm, _PERIODS, 1)
-"""Samples compared for harmonic equivalence: two periods common to every h_j (2 x 600) from k = 0."""
+"""Samples compared for harmonic equivalence: two periods common to every h_j (2 x 600) after settling."""
 
 
 @dataclass(frozen=True)
@@ -68,9 +70,13 @@ class CommandRunner:
         return self._zeros[:n_samples]
 
 
-def verdict_of(u: NDArray[np.uint8], n_outputs: int) -> PreEvaluation:
-    """Constant when no line the law drives ever changes."""
-    lines = u[:, : (N_VALVE_LINES if n_outputs == N_VALVE_LINES else 1)]
+def verdict_of(u: NDArray[np.uint8], n_outputs: int, settle_samples: int = 0) -> PreEvaluation:
+    """Constant when no line the law drives changes from sample ``settle_samples`` on.
+
+    The first samples are not judged: ``H(sin(h3/h3))`` is OFF at k = 0 (0/0 = NaN holds the
+    initial OFF) and ON ever after, which is steady blowing for every sample J sees.
+    """
+    lines = u[settle_samples:, : (N_VALVE_LINES if n_outputs == N_VALVE_LINES else 1)]
     if lines.shape[0] == 0 or np.all(lines == lines[0]):
         return PreEvaluation("constant_on" if lines.shape[0] and lines[0].any() else "constant_off")
     return PreEvaluation("varying")
@@ -87,14 +93,18 @@ def reads_only_harmonics(inputs_read: tuple[str, ...] | list[str]) -> bool:
     return all(parse_input(name).kind is InputKind.HARMONIC for name in inputs_read)
 
 
-def harmonic_commands(runner: CommandRunner, law: CompiledLaw) -> NDArray[np.uint8]:
-    """The commands of a harmonic-only law over EQUIVALENCE_SAMPLES from k = 0 (settling included)."""
-    return runner.commands(law, runner.zeros(EQUIVALENCE_SAMPLES))
+def harmonic_commands(runner: CommandRunner, law: CompiledLaw, settle_samples: int = 0) -> NDArray[np.uint8]:
+    """The commands of a harmonic-only law from k = 0 over the settle time plus EQUIVALENCE_SAMPLES."""
+    return runner.commands(law, runner.zeros(settle_samples + EQUIVALENCE_SAMPLES))
 
 
-def actuation_key(u: NDArray[np.uint8], n_outputs: int) -> str:
-    """Identity of an open-loop actuation: a hash of the commands of the lines the law drives."""
-    lines = np.ascontiguousarray(u[:, : (N_VALVE_LINES if n_outputs == N_VALVE_LINES else 1)])
+def actuation_key(u: NDArray[np.uint8], n_outputs: int, settle_samples: int = 0, prefix: str = "act") -> str:
+    """Identity of an actuation: a hash of the commands, from ``settle_samples`` on, of the lines driven.
+
+    ``prefix`` says what the commands were computed on: ``act`` (open loop, exact) or
+    ``cmd`` (a feedback law on the campaign's first unforced trace).
+    """
+    lines = np.ascontiguousarray(u[settle_samples:, : (N_VALVE_LINES if n_outputs == N_VALVE_LINES else 1)])
     digest = hashlib.blake2b(lines.tobytes(), digest_size=12)
     digest.update(str(lines.shape).encode())
-    return "act:" + digest.hexdigest()
+    return f"{prefix}:" + digest.hexdigest()

@@ -102,6 +102,7 @@ class CampaignProgress:
             replayed=report.replayed,
             wall_s=round(report.wall_s, 3),
             overhead_ms=round(report.overhead_s * 1e3, 1),
+            **({} if report.diversity is None else report.diversity.as_dict()),
         )
         self._update()
 
