@@ -56,7 +56,9 @@ def test___campaign___penalises_a_law_constant_after_settling(tmp_path: Path) ->
     assert all(task.law is None or task.law.content_hash() != law_hash for task in evaluator.sent)
 
 
-def first_generation(tmp_path: Path, preset: str, tries: int) -> tuple[list[tuple[str, str, str]], dict]:
+def first_generation(
+    tmp_path: Path, preset: str, tries: int
+) -> tuple[list[tuple[str, str, str]], dict[str, int]]:
     config = small_config(
         preset,
         evolution={"population": POPULATION, "tournament": 4},
