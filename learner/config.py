@@ -257,11 +257,44 @@ class PlantSection(_Section):
         return value
 
 
+class EnergyConfig(_Section):
+    """C_mu and P_s of each evaluation, for the energy-aware objectives and the report's Pareto front."""
+
+    gamma: float = Field(
+        10.0, ge=0.0, allow_inf_nan=False, description='weight of C_mu in objective = "J + gamma*C_mu"'
+    )
+    c_mu_source: Literal["auto", "plant", "calibration"] = Field(
+        "auto",
+        description="plant: the simulated plant's energetics; calibration: duty cycles and "
+        "jet_velocity_m_s; auto: plant when the result carries it, else calibration",
+    )
+    jet_velocity_m_s: float = Field(
+        0.0,
+        ge=0.0,
+        le=1000.0,
+        allow_inf_nan=False,
+        description="rig: jet velocity of an open valve (0: none)",
+    )
+    air_density_kg_m3: float = Field(1.225, gt=0.0, le=10.0, allow_inf_nan=False)
+
+    @model_validator(mode="after")
+    def _calibrated(self) -> EnergyConfig:
+        if self.c_mu_source == "calibration" and self.jet_velocity_m_s <= 0.0:
+            raise ValueError(
+                'c_mu_source = "calibration" needs jet_velocity_m_s > 0 (the measured jet velocity of an '
+                "open valve)"
+            )
+        return self
+
+
 class CampaignConfig(_Section):
     """A whole campaign: the law class, evolution, timeline, refinements, seeding, stopping."""
 
     preset: str | None = Field(None, description="name of the preset these values started from")
     description: str = ""
+    objective: Literal["J", "J + gamma*C_mu", "P_s"] = Field(
+        "J", description="ranking cost: J (the paper), J + gamma C_mu, or P_s (cost 1 - P_s)"
+    )
     laws: LawsConfig
     evolution: EvolutionConfig = Field(default_factory=EvolutionConfig)
     timeline: TimelineConfig = Field(default_factory=TimelineConfig)
@@ -270,6 +303,7 @@ class CampaignConfig(_Section):
     stopping: StoppingConfig = Field(default_factory=StoppingConfig)
     traces: TracesConfig = Field(default_factory=TracesConfig)
     plant: PlantSection = Field(default_factory=PlantSection)
+    energy: EnergyConfig = Field(default_factory=EnergyConfig)
 
     @model_validator(mode="after")
     def _seeding_fits(self) -> CampaignConfig:

@@ -23,6 +23,7 @@ from learner.errors import ConfigError, EvaluatorError, ReplayDivergenceError, S
 from learner.evaluators.base import BaselineRef, Evaluator, Timeline
 from learner.ledger import Ledger, Outcome, Request
 from learner.lgp import LawShape, campaign_constants, random_law
+from learner.objective import cost, energy_terms
 from learner.preeval import (
     CommandRunner,
     actuation_key,
@@ -35,6 +36,7 @@ from learner.stopping import StopDecision, should_stop
 from learner.store import CampaignStore, IndividualRow, LawRow, RankingRow
 from protocol.constants import N_SENSORS, SAMPLE_RATE_HZ
 from protocol.law import LawSpec
+from protocol.results import EvaluationResult
 from rt_loop.compile import CompiledLaw, compile_law
 
 Offspring = tuple[LawSpec, str, tuple[tuple[int, int], ...], str | None]
@@ -372,6 +374,7 @@ class Campaign:
                 f"the baseline before generation {max(generation, 1)} was invalid {len(reasons)} times "
                 f"({', '.join(reasons)}); check the rig (the store keeps each result's reasons) and resume"
             )
+        self._check_energy(outcome)
         self._baseline = BaselineRef(mean_cp=outcome.mean_cp, baseline_id=f"eval-{outcome.index}")
         self._baseline_idx = outcome.index
         if refinements.pre_evaluation:
@@ -592,10 +595,36 @@ class Campaign:
             for request, ind in pending:
                 outcome = outcomes[request.task.index]
                 if outcome.valid and outcome.j is not None and math.isfinite(outcome.j):
-                    self._history.setdefault(ind.merge_key, []).append((generation, outcome.j))
+                    self._history.setdefault(ind.merge_key, []).append((generation, self._cost(outcome)))
                 elif attempt < self.config.refinements.max_reruns:
                     retry.append((self._law_request(generation, ind, "rerun"), ind))
             pending = retry
+
+    def _result(self, outcome: Outcome) -> EvaluationResult:
+        """The whole result of an outcome: fresh from the evaluator, or as the store holds it."""
+        if outcome.result is not None:
+            return outcome.result
+        return self.ledger.recorded[outcome.index].result()
+
+    def _cost(self, outcome: Outcome) -> float:
+        """The objective's ranking cost of one valid evaluation (J itself by default)."""
+        assert outcome.j is not None
+        if self.config.objective == "J":
+            return outcome.j
+        energy = self.config.energy
+        terms = energy_terms(self._result(outcome), energy, self.config.plant.overrides)
+        return cost(self.config.objective, outcome.j, terms, energy.gamma)
+
+    def _check_energy(self, outcome: Outcome) -> None:
+        """Before any law runs: an energy-aware objective needs C_mu from the baseline's source."""
+        if self.config.objective == "J":
+            return
+        if energy_terms(self._result(outcome), self.config.energy, self.config.plant.overrides) is None:
+            raise ConfigError(
+                f"objective {self.config.objective!r} needs C_mu, but the baseline (evaluation "
+                f"{outcome.index}) carries no plant energetics (a rig): set energy.jet_velocity_m_s to the "
+                'jet-velocity calibration (docs/campaign.md), or use objective = "J"'
+            )
 
     def _standing(self, generation: int, ind: Individual) -> Standing:
         penalty = self.config.refinements.penalty_cost

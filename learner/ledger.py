@@ -26,6 +26,7 @@ from learner.evaluators.base import (
 from learner.store import CampaignStore, RecordedEvaluation
 from learner.traces import TraceBlob
 from protocol.law import LawSpec
+from protocol.results import EvaluationResult
 
 
 @dataclass
@@ -64,6 +65,8 @@ class Outcome:
     valid: bool
     replayed: bool
     trace: TraceBlob | None = None
+    result: EvaluationResult | None = None
+    """The whole result of a fresh evaluation (a replayed one's is in the store)."""
 
 
 @dataclass
@@ -204,6 +207,7 @@ class Ledger:
                 result.valid,
                 False,
                 completed.short_trace,
+                result,
             )
             outcomes[completed.index] = outcome
             self.recorded[completed.index] = RecordedEvaluation(

@@ -8,6 +8,8 @@ drag (J > 1) gets a negative efficiency and saving instead of a spurious gain.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 from sim_plant.config import PlantConfig
 
 
@@ -31,3 +33,15 @@ def energetics(config: PlantConfig, j: float, m: float, v3: float) -> dict[str, 
     if jet_power > 0.0:
         out["actuation_efficiency"] = delta / jet_power
     return out
+
+
+def calibrated_energetics(
+    config: PlantConfig, j: float, duty_cycle: Sequence[float], velocity_ratio: float
+) -> dict[str, float]:
+    """Energetics of a rig window from each edge's duty cycle and a jet-velocity calibration.
+
+    A line ON blows at V_jet = ``velocity_ratio`` U, OFF not at all, so the window means are
+    sum_e w_e d_e (V_jet/U)^2 and ^3 (the valve's rise and fall times are neglected).
+    """
+    blowing = sum(w * d for w, d in zip(config.edge_weights, duty_cycle, strict=True))
+    return energetics(config, j, blowing * velocity_ratio**2, blowing * velocity_ratio**3)
