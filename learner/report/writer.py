@@ -7,11 +7,13 @@ from pathlib import Path
 import numpy as np
 
 from learner.errors import StoreError
+from learner.objective import describe
 from learner.report import analysis as A
 from learner.report import figures as F
 from learner.report.commands import CommandGenerator
 from learner.report.data import CampaignData, load_campaign
 from learner.report.page import Section, Table, render_page
+from learner.report.pareto_figure import pareto_section
 from learner.report.sweep import SweepCase, best_case, read_sweep
 from protocol.constants import strouhal
 
@@ -21,6 +23,7 @@ FIGURES = (
     "inputs.png",
     "map.png",
     "energetics.png",
+    "pareto.png",
     "sensor_spectra.png",
     "coherence.png",
     "sweep.png",
@@ -69,6 +72,7 @@ def _write(data: CampaignData, out: Path, sweep: list[SweepCase] | None) -> Path
         _inputs(data, out),
         _map(data, generator, out),
         _energetics(best, ref, out),
+        pareto_section(data, best[0].law_hash if best else None, _reference_point(ref), out),
         _sensors(data, best, generator, out),
         _sweep_section(sweep, out),
     ]
@@ -76,6 +80,13 @@ def _write(data: CampaignData, out: Path, sweep: list[SweepCase] | None) -> Path
     index = out / "index.html"
     index.write_text(render_page(f"LGPC campaign {data.name}", summary, sections), encoding="utf-8")
     return index
+
+
+def _reference_point(ref: A.Reference | None) -> tuple[str, float, float] | None:
+    """b* of this campaign in the (J, C_mu) plane, when its energetics are known."""
+    if ref is None or "c_mu" not in ref.energetics:
+        return None
+    return ref.label, ref.j, ref.energetics["c_mu"]
 
 
 def _fmt(value: float | None, digits: int = 4) -> str:
@@ -106,6 +117,10 @@ def _summary(data: CampaignData, learn: A.Learning, best: list[A.BestLaw], ref: 
         "distinct laws",
         f"{len({i.law_hash for i in data.individuals})} in {len(data.individuals)} individuals",
     )
+    objective = str(data.config.get("objective", "J"))
+    if objective != "J":
+        gamma = float(data.config.get("energy", {}).get("gamma", 0.0))
+        table.add("objective", f"{describe(objective, gamma)}: the ranking cost shown as J below")
     if best:
         b = best[0]
         spread = "" if b.cost_std is None else f" ± {b.cost_std:.4f}"
