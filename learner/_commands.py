@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import json
 import shlex
 import signal
 import sys
@@ -351,10 +352,18 @@ def _status(args: argparse.Namespace, argv: list[str]) -> int:
             f"seed {meta.get('campaign_seed')}, "
             f"{runs['n']} runs, {runs['s']:.1f} s"
         )
+        diversity = json.loads(meta.get("diversity", "{}"))
         for row in generations:
+            counts = diversity.get(str(row["generation"]))
+            distinct = (
+                f"; {counts['distinct_commands']} distinct commands, {counts['constant']} constant"
+                f" of {counts['individuals']}"
+                if counts
+                else ""
+            )
             print(
                 f"  generation {row['generation']}: best J {row['best_cost']:.4f}, "
-                f"{row['n_evaluations']} evaluations so far"
+                f"{row['n_evaluations']} evaluations so far{distinct}"
             )
         if stops:
             print(f"stopped after generation {stops[0]['generation']}: {stops[0]['reason']}")

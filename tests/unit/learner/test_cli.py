@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 import tomllib
@@ -139,6 +140,9 @@ def test___campaign_export_and_status___work_together(
     assert main(["status", str(store)]) == 0
     out = capsys.readouterr().out
     assert "seed 4" in out and "generation 2: best J" in out and "2 runs" in out
+    assert re.search(
+        r"generation 1: best J [0-9.]+, \d+ evaluations so far; \d+ distinct commands, \d+ constant", out
+    )
 
 
 def test___report___without_the_reports_module_is_a_clear_error(
