@@ -5,7 +5,8 @@ re-evaluations) in-process, once as configured (generation 1 re-drawn,
 ``refinements.redraw_tries`` 50) and once with ``redraw_tries = 0`` (the former
 behaviour, measured in the same run as the baseline). Prints per generation the median
 over campaign seeds of the distinct command sequences among non-constant individuals
-(``distinct_laws_per_generation``), of constant individuals, and the best J.
+(``distinct_laws_per_generation``), of constant individuals, the best J, and generation
+1's learner overhead (its re-draws and pre-evaluations included).
 
     python bench/diversity.py [--campaigns 5] [--preset SIMFF]
 """
@@ -54,13 +55,14 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as folder:
         for label, tries in (("", 50), ("_without_redraw", 0)):
-            distinct, constant, best, walls = [], [], [], []
+            distinct, constant, best, walls, overhead = [], [], [], [], []
             for seed in range(1, args.campaigns + 1):
                 reports, wall = run(args.preset, seed, tries, folder)
                 distinct.append([r.diversity.distinct_commands for r in reports])
                 constant.append([r.diversity.constant for r in reports])
                 best.append([r.best_cost for r in reports])
                 walls.append(wall)
+                overhead.append(reports[0].overhead_s)
                 redrawn = reports[0].diversity.redrawn
                 print(f"campaign_{seed}{label}_distinct_per_generation: {line(distinct[-1])}")
                 print(f"campaign_{seed}{label}_generation_1_redrawn: {redrawn}")
@@ -68,6 +70,7 @@ def main() -> None:
             print(f"constant_per_generation{label}: {line(list(np.median(constant, axis=0)), 1)}")
             print(f"best_j_per_generation{label}: {line(list(np.median(best, axis=0)), 4)}")
             print(f"campaign_wall_s{label}: {np.median(walls):.2f}")
+            print(f"generation_1_learner_overhead_ms{label}: {1e3 * np.median(overhead):.1f}")
 
 
 if __name__ == "__main__":

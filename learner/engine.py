@@ -185,6 +185,7 @@ class Campaign:
         self._settle_samples = round(config.timeline.settle_s * SAMPLE_RATE_HZ)
         self._judged_from = 0
         self._redrawn = 0
+        self._redraw_s = 0.0
         self.reports: list[GenerationReport] = []
         self.overhead_s = 0.0
 
@@ -263,7 +264,9 @@ class Campaign:
         stop: StopDecision | None = None
         try:
             self._measure_baseline(generation=0)
+            redraw_started = time.perf_counter()
             offspring = self._redraw_first_generation(offspring)
+            self._redraw_s = time.perf_counter() - redraw_started
             while True:
                 started = time.perf_counter()
                 waited = self.ledger.stats.wait_s
@@ -331,8 +334,9 @@ class Campaign:
     def _finish_report(
         self, report: GenerationReport, started: float, waited: float, rendering: float
     ) -> None:
-        """Wall time of the generation; overhead = that minus waiting on the evaluator and rendering."""
-        report.wall_s = time.perf_counter() - started
+        """Wall time of the generation (generation 1's re-draws included); overhead = that minus waiting
+        on the evaluator and rendering."""
+        report.wall_s = time.perf_counter() - started + (self._redraw_s if report.generation == 1 else 0.0)
         report.overhead_s = report.wall_s - (self.ledger.stats.wait_s - waited) - rendering
         if self.on_generation is not None:
             self.on_generation(report)

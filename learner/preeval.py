@@ -18,7 +18,7 @@ from functools import reduce
 import numpy as np
 from numpy.typing import NDArray
 
-from protocol.constants import N_SENSORS, N_VALVE_LINES
+from protocol.constants import GUARD_MIN_TICKS, N_SENSORS, N_VALVE_LINES
 from protocol.inputs import InputKind, parse_input
 from rt_loop.compile import CompiledLaw
 from rt_loop.features import harmonic_periods
@@ -27,6 +27,8 @@ from rt_loop.kernel import KernelState, new_state, run_block, warm_up
 _PERIODS = [int(p) for p in harmonic_periods()]
 EQUIVALENCE_SAMPLES = 2 * reduce(math.lcm, _PERIODS, 1)
 """Samples compared for harmonic equivalence: two periods common to every h_j (2 x 600) after settling."""
+STEADY_AFTER = 8 * GUARD_MIN_TICKS
+"""Samples after which the commands of a law reading no input no longer change (guard included)."""
 
 
 @dataclass(frozen=True)
@@ -94,8 +96,17 @@ def reads_only_harmonics(inputs_read: tuple[str, ...] | list[str]) -> bool:
 
 
 def harmonic_commands(runner: CommandRunner, law: CompiledLaw, settle_samples: int = 0) -> NDArray[np.uint8]:
-    """The commands of a harmonic-only law from k = 0 over the settle time plus EQUIVALENCE_SAMPLES."""
-    return runner.commands(law, runner.zeros(settle_samples + EQUIVALENCE_SAMPLES))
+    """The commands of a harmonic-only law from k = 0 over the settle time plus EQUIVALENCE_SAMPLES.
+
+    A law that reads no input computes the same value every tick, so its commands are
+    steady once the 1 ms guard has passed: the kernel runs STEADY_AFTER samples and the
+    last row is repeated (about half of the random laws, most of generation 1's re-draws).
+    """
+    total = settle_samples + EQUIVALENCE_SAMPLES
+    if law.inputs_read or total <= STEADY_AFTER:
+        return runner.commands(law, runner.zeros(total))
+    head = runner.commands(law, runner.zeros(STEADY_AFTER))
+    return np.concatenate([head, np.repeat(head[-1:], total - STEADY_AFTER, axis=0)])
 
 
 def actuation_key(u: NDArray[np.uint8], n_outputs: int, settle_samples: int = 0, prefix: str = "act") -> str:

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from learner.lgp import law_from_expression, literals_in_expression
-from learner.preeval import CommandRunner, actuation_key, harmonic_commands, verdict_of
+from learner.lgp import LawShape, law_from_expression, literals_in_expression, random_law
+from learner.preeval import EQUIVALENCE_SAMPLES, CommandRunner, actuation_key, harmonic_commands, verdict_of
 from protocol.constants import SAMPLE_RATE_HZ
 from rt_loop.compile import CompiledLaw, compile_law
 from tests.unit.learner.campaign_fakes import run_campaign, small_config, table, unforced_cp
@@ -148,3 +148,28 @@ def test___command_key___ignores_the_settling_samples_only() -> None:
     v[3, 0] = 1
     assert actuation_key(u, 1, 10) == actuation_key(v, 1, 10) != actuation_key(v, 1, 0)
     assert actuation_key(u, 1, 10, prefix="cmd").startswith("cmd:")
+
+
+def test___law_reading_no_input___has_the_commands_of_a_full_kernel_run() -> None:
+    runner = CommandRunner()
+    rng = np.random.default_rng(7)
+    shape = LawShape(
+        inputs=tuple(H),
+        constants=(-0.5, 0.0, 0.3, 1.0),
+        n_outputs=1,
+        operators=("+", "-", "*", "/", "sin", "cos", "tanh", "log10"),
+        min_instructions=1,
+        max_instructions=8,
+    )
+    checked = 0
+    while checked < 60:
+        law = compile_law(random_law(rng, shape))
+        if law.inputs_read:
+            continue
+        full = runner.commands(law, runner.zeros(SETTLE + EQUIVALENCE_SAMPLES))
+        assert np.array_equal(harmonic_commands(runner, law, SETTLE), full)
+        checked += 1
+    for expression in ("0.5", "-0.5", "(0.5 - 0.5)/(0.5 - 0.5)", "log10(0.0*0.5)"):
+        law = compiled(expression)
+        full = runner.commands(law, runner.zeros(SETTLE + EQUIVALENCE_SAMPLES))
+        assert np.array_equal(harmonic_commands(runner, law, SETTLE), full), expression
