@@ -14,7 +14,9 @@ from learner.errors import ConfigError
 def add_config_options(parser: argparse.ArgumentParser) -> None:
     """``--preset`` and ``--config``: where a campaign's configuration comes from."""
     parser.add_argument(
-        "--preset", metavar="NAME", help="SIPF, SIMFF, SIMO, SISO, generalized, MIMFF, MIMO, MISO"
+        "--preset",
+        metavar="NAME",
+        help="SIPF, SIMFF, SIMO, SISO, MIMFF, MIMO, MISO, SIMO+h*, SISO+h*, MIMO+h* (generalized = SIMO+h*)",
     )
     parser.add_argument(
         "--config", metavar="FILE", help="TOML overriding the preset (lgpc config --preset NAME)"
