@@ -6,6 +6,7 @@ import argparse
 import importlib
 import shlex
 import signal
+import sqlite3
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -77,6 +78,11 @@ def build_parser() -> argparse.ArgumentParser:
     export = sub.add_parser("export", help="write evaluations/individuals/rankings CSV and laws JSON")
     export.add_argument("campaign", metavar="CAMPAIGN", help="the campaign's store file")
     export.add_argument("--out", required=True, metavar="DIR")
+    export.add_argument(
+        "--salvage",
+        action="store_true",
+        help="for a damaged store: copy every row still readable to DIR/salvaged.sqlite, then export that",
+    )
 
     report = sub.add_parser("report", help="figures and index.html of a campaign")
     report.add_argument("campaign", metavar="CAMPAIGN", help="the campaign's store file")
@@ -146,6 +152,14 @@ def run(argv: Sequence[str]) -> int:
     except LearnerError as exc:
         print(f"lgpc {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except sqlite3.DatabaseError as exc:
+        store = getattr(args, "store", None) or getattr(args, "campaign", None) or "the campaign store"
+        print(
+            f"lgpc {args.command}: error: campaign store {store!r} failed while reading ({exc}); restore it "
+            f"from a backup, or save what can be read with `lgpc export --salvage {store} --out DIR`",
+            file=sys.stderr,
+        )
+        return 2
     except KeyboardInterrupt:
         print(f"lgpc {args.command}: interrupted; run the same command again to resume", file=sys.stderr)
         return 130
@@ -164,10 +178,10 @@ def _resolve(args: argparse.Namespace) -> tuple[Any, int]:
 
     store_path = Path(args.store)
     stored: dict[str, str] = {}
-    if store_path.exists():
+    if store_path.is_file() and store_path.stat().st_size > 0:
         from learner.store import CampaignStore
 
-        store = CampaignStore(store_path)
+        store = CampaignStore(store_path, create=False)
         try:
             stored = store.meta()
         finally:
@@ -310,9 +324,17 @@ def _config(args: argparse.Namespace, argv: list[str]) -> int:
 
 
 def _export(args: argparse.Namespace, argv: list[str]) -> int:
-    from learner.export import export_campaign
+    from learner.export import export_campaign, salvage_campaign
 
-    for name, path in export_campaign(args.campaign, args.out).items():
+    if args.salvage:
+        salvaged = salvage_campaign(args.campaign, args.out)
+        for table, (kept, lost) in salvaged.counts.items():
+            print(f"{table}: {kept} rows salvaged" + (f", about {lost} unreadable" if lost else ""))
+        print(f"salvaged store: {salvaged.path}")
+        source = str(salvaged.path)
+    else:
+        source = args.campaign
+    for name, path in export_campaign(source, args.out).items():
         print(f"{name}: {path}")
     return 0
 
@@ -355,10 +377,14 @@ def _status(args: argparse.Namespace, argv: list[str]) -> int:
             )
         if stops:
             print(f"stopped after generation {stops[0]['generation']}: {stops[0]['reason']}")
-        from learner.engine import render_pending_expressions
+        from learner.engine import pending_expressions
 
-        render_pending_expressions(store, [row["law_hash"] for row in best_laws(store, args.top)])
-        _print_best(best_laws(store, args.top))
+        best = best_laws(store, args.top)
+        rendered = pending_expressions(store, [row["law_hash"] for row in best])
+        for law in best:
+            if law["law_hash"] in rendered:
+                law["exact_expression"], law["simplified_expression"] = rendered[law["law_hash"]]
+        _print_best(best)
     finally:
         store.close()
     return 0

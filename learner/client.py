@@ -34,6 +34,7 @@ from protocol.messages import (
     Bye,
     Error,
     Evaluate,
+    Forget,
     HeartbeatReply,
     HeartbeatRequest,
     Hello,
@@ -144,6 +145,8 @@ class LoopClient:
         self.client_id = client_id or f"learner-{uuid4().hex[:8]}"
         self.timeout_s = timeout_s
         self.welcome: Welcome | None = None
+        self.last_accepted: Accepted | None = None
+        """The reply to the last ``baseline``/``submit`` (``spooled``: the result is re-sent, not re-run)."""
         self.dropped: list[Rejected] = []
         self._heartbeat_wanted = heartbeat
         self._server_key = curve_server_key
@@ -222,7 +225,7 @@ class LoopClient:
             trace_s=trace_s,
             record_trace=record_trace,
         )
-        self._expect(self._request(request), Accepted)
+        self.last_accepted = self._expect(self._request(request), Accepted)
         return eval_id
 
     def submit(
@@ -254,7 +257,7 @@ class LoopClient:
             window_s=window_s,
             record_trace=record_trace,
         )
-        self._expect(self._request(request), Accepted)
+        self.last_accepted = self._expect(self._request(request), Accepted)
         return eval_id
 
     def poll(self, timeout_s: float | None = None) -> ResultMessage | Rejected | None:
@@ -313,6 +316,10 @@ class LoopClient:
     def ack(self, result_id: str) -> None:
         """Tell the loop the result is stored: it deletes it from its spool and stops re-sending it."""
         self._expect(self._request(Ack(id=self._next_id(), result_id=result_id)), Ok)
+
+    def forget(self, eval_ids: list[str]) -> list[str]:
+        """Tell the loop these results are not wanted (resume, campaign end); return the ids it dropped."""
+        return self._expect(self._request(Forget(id=self._next_id(), eval_ids=eval_ids)), Ok).forgotten
 
     def status(self) -> Status:
         """The loop's state, queue, unacknowledged results and counters."""

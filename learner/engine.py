@@ -20,7 +20,7 @@ import numpy as np
 from learner.breeding import Ranked, breed
 from learner.config import CampaignConfig
 from learner.errors import ConfigError, EvaluatorError, ReplayDivergenceError, StoreError
-from learner.evaluators.base import BaselineRef, Evaluator, Timeline
+from learner.evaluators.base import BaselineRef, Evaluator, KeepsResults, Timeline
 from learner.ledger import Ledger, Outcome, Request
 from learner.lgp import LawShape, campaign_constants, random_law
 from learner.preeval import (
@@ -170,6 +170,14 @@ class Campaign:
         if self.store.initialise(self._identity()):
             return
         meta = self.store.meta()
+        same = meta.get("campaign_seed") == str(self.seed) and meta.get("config_fingerprint") == (
+            self.config.fingerprint()
+        )
+        if not same and self.store.is_blank():
+            # A start that failed before any generation or evaluation (bad seeding, no loop up):
+            # nothing is recorded, so the corrected command may give the store a new identity.
+            self.store.replace_identity(self._identity())
+            return
         if meta.get("campaign_seed") != str(self.seed):
             raise StoreError(
                 f"store {str(self.store.path)!r} holds campaign seed {meta.get('campaign_seed')}; "
@@ -280,6 +288,8 @@ class Campaign:
                 generation += 1
         finally:
             self.store.touch_run("stopped" if stop is not None and stop.stop else "interrupted")
+        if isinstance(self.evaluator, KeepsResults):
+            self.evaluator.finish()
         if self.render_expressions:
             self._render(None)
         return CampaignResult(
@@ -315,7 +325,9 @@ class Campaign:
         trace_s = max(self.config.traces.short_s, pre_s)
         samples = round(trace_s * SAMPLE_RATE_HZ)
         reasons: list[str] = []
-        for attempt in range(refinements.max_reruns + 1):
+        fresh_failures = 0
+        attempt = 0
+        while True:
             request = self.ledger.request(
                 "baseline",
                 "baseline" if attempt == 0 else "baseline_rerun",
@@ -325,15 +337,20 @@ class Campaign:
                 plant_overrides=self.config.plant.overrides,
                 trace_compression=self.config.traces.compression_level,
             )
+            attempt += 1
             outcome = self.ledger.run([request], want_trace=True)[request.task.index]
             if outcome.valid:
                 break
+            # Invalid baselines replayed from an earlier run do not count: the rig stopped that run,
+            # so a resume measures again (up to max_reruns + 1 times) instead of replaying the stop.
+            fresh_failures += not outcome.replayed
             reasons.append(f"evaluation {outcome.index}")
-        else:
-            raise EvaluatorError(
-                f"the baseline before generation {max(generation, 1)} was invalid {len(reasons)} times "
-                f"({', '.join(reasons)}); check the rig (the store keeps each result's reasons) and resume"
-            )
+            if fresh_failures > refinements.max_reruns:
+                raise EvaluatorError(
+                    f"the baseline before generation {max(generation, 1)} was invalid {fresh_failures} times "
+                    f"in this run ({', '.join(reasons[-fresh_failures:])}); check the rig (the store keeps "
+                    "each result's reasons) and resume: the resume measures the baseline again"
+                )
         self._baseline = BaselineRef(mean_cp=outcome.mean_cp, baseline_id=f"eval-{outcome.index}")
         self._baseline_idx = outcome.index
         if refinements.pre_evaluation:
@@ -568,19 +585,25 @@ class Campaign:
 
 def render_pending_expressions(store: CampaignStore, hashes: list[str] | None = None) -> int:
     """Render exact and simplified expressions of laws that lack them (all, or the given hashes)."""
+    rendered = pending_expressions(store, hashes)
+    if rendered:
+        store.set_expressions([(law_hash, *expressions) for law_hash, expressions in rendered.items()])
+    return len(rendered)
+
+
+def pending_expressions(store: CampaignStore, hashes: list[str] | None = None) -> dict[str, tuple[str, str]]:
+    """(exact, simplified) of laws whose expressions the store lacks, rendered without writing them."""
     from learner.lgp import exact_expression, simplified_expression
 
     pending = store.laws_without_expressions()
     if hashes is not None:
         wanted = set(hashes)
         pending = [(h, text) for h, text in pending if h in wanted]
-    rendered = []
+    rendered: dict[str, tuple[str, str]] = {}
     for law_hash, text in pending:
         law = LawSpec.model_validate_json(text)
-        rendered.append((law_hash, exact_expression(law), simplified_expression(law)))
-    if rendered:
-        store.set_expressions(rendered)
-    return len(rendered)
+        rendered[law_hash] = (exact_expression(law), simplified_expression(law))
+    return rendered
 
 
 def _differences(stored: dict[str, object], current: dict[str, object], prefix: str = "") -> list[str]:

@@ -98,7 +98,8 @@ CREATE TABLE IF NOT EXISTS evaluations (
     result_json TEXT NOT NULL,
     source TEXT NOT NULL,
     run INTEGER NOT NULL,
-    committed_utc TEXT NOT NULL
+    committed_utc TEXT NOT NULL,
+    result_id TEXT
 );
 CREATE INDEX IF NOT EXISTS evaluations_by_law ON evaluations(law_hash);
 CREATE INDEX IF NOT EXISTS evaluations_by_generation ON evaluations(generation);
@@ -118,6 +119,7 @@ CREATE TABLE IF NOT EXISTS companion_results (
     position INTEGER NOT NULL,
     source TEXT NOT NULL,
     result_json TEXT NOT NULL,
+    result_id TEXT,
     PRIMARY KEY (eval_idx, position)
 );
 CREATE TABLE IF NOT EXISTS rankings (
@@ -140,6 +142,14 @@ CREATE TABLE IF NOT EXISTS stops (
 """
 
 
+RESULT_ID_INDEXES = """
+CREATE UNIQUE INDEX IF NOT EXISTS evaluations_by_result_id ON evaluations(result_id)
+    WHERE result_id IS NOT NULL;
+CREATE UNIQUE INDEX IF NOT EXISTS companion_results_by_result_id ON companion_results(result_id)
+    WHERE result_id IS NOT NULL;
+"""
+"""A result id (the loop's name for one result) is recorded once, whatever is delivered twice."""
+
 TABLES = (
     "meta", "runs", "laws", "generations", "individuals", "evaluations", "traces", "companion_results",
     "rankings", "stops",
@@ -149,6 +159,49 @@ TABLES = (
 def utc_now() -> str:
     """ISO 8601 UTC timestamp with microseconds."""
     return datetime.now(UTC).isoformat(timespec="microseconds")
+
+
+SQLITE_HEADER = b"SQLite format 3\x00"
+
+
+def damaged_message(path: Path, detail: str) -> str:
+    """The one line a damaged store gives: which file, what SQLite saw, what to do."""
+    return (
+        f"campaign store {str(path)!r} is damaged ({detail}); nothing was changed. Restore it from a backup, "
+        f"or save the rows that can still be read with `lgpc export --salvage {path} --out DIR`"
+    )
+
+
+def check_store_file(path: Path) -> None:
+    """StoreError unless ``path`` is an SQLite file that passes ``PRAGMA quick_check`` and whose meta reads.
+
+    Read-only: a damaged or foreign file is never modified (a WAL left by a killed learner is read,
+    not merged).
+    """
+    with path.open("rb") as handle:
+        header = handle.read(len(SQLITE_HEADER))
+    if header != SQLITE_HEADER:
+        raise StoreError(
+            f"{str(path)!r} is not a campaign store (not an SQLite file, or its first page is damaged); "
+            "give another --store, or restore the file from a backup"
+        )
+    try:
+        db = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True, timeout=30.0)
+    except sqlite3.Error as exc:
+        raise StoreError(
+            f"cannot open the campaign store {str(path)!r} ({exc}); check its permissions"
+        ) from None
+    try:
+        problems = [str(row[0]) for row in db.execute("PRAGMA quick_check(5)").fetchall()]
+        if problems != ["ok"]:
+            raise StoreError(damaged_message(path, "; ".join(p.replace("\n", " ") for p in problems)[:300]))
+        tables = {row[0] for row in db.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+        if "meta" in tables:
+            db.execute("SELECT key, value FROM meta").fetchall()
+    except sqlite3.DatabaseError as exc:
+        raise StoreError(damaged_message(path, str(exc))) from None
+    finally:
+        db.close()
 
 
 @dataclass(frozen=True)
@@ -215,30 +268,70 @@ class RankingRow:
 
 
 class CampaignStore:
-    """Reads and writes one campaign file; every write is one transaction."""
+    """Reads and writes one campaign file; every write is one transaction.
 
-    def __init__(self, path: str | Path, *, create: bool = True, durable: bool = False) -> None:
+    Every existing file is checked before anything touches it (``PRAGMA quick_check`` and a
+    read of the meta table, on a read-only connection), so a damaged store is reported, never
+    modified. ``create=False`` (status, export, report) opens read-only: nothing is written.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        create: bool = True,
+        durable: bool = False,
+        read_only: bool | None = None,
+        foreign_keys: bool = True,
+    ) -> None:
         self.path = Path(path)
+        self.read_only = (not create) if read_only is None else read_only
         if not create and not self.path.is_file():
             raise StoreError(f"campaign store {str(self.path)!r} does not exist")
         if create and not self.path.parent.is_dir():
             raise StoreError(
                 f"directory {str(self.path.parent)!r} for the store does not exist; create it first"
             )
+        exists = self.path.is_file() and self.path.stat().st_size > 0
+        if self.read_only and not exists:
+            raise StoreError(
+                f"campaign store {str(self.path)!r} is empty (0 bytes): no campaign was recorded in it; "
+                "give the store of a campaign, or start one with `lgpc learn`/`lgpc campaign --store`"
+            )
+        if exists:
+            check_store_file(self.path)
         try:
-            self._db = sqlite3.connect(self.path, isolation_level=None, timeout=30.0, check_same_thread=False)
-            self._db.execute("PRAGMA journal_mode=WAL")
-            self._db.execute(f"PRAGMA synchronous={'FULL' if durable else 'NORMAL'}")
-            self._db.execute("PRAGMA foreign_keys=ON")
-            if create:
+            if self.read_only:
+                self._db = sqlite3.connect(
+                    f"{self.path.resolve().as_uri()}?mode=ro", uri=True, isolation_level=None, timeout=30.0,
+                    check_same_thread=False,
+                )
+            else:
+                self._db = sqlite3.connect(
+                    self.path, isolation_level=None, timeout=30.0, check_same_thread=False
+                )
+                self._db.execute("PRAGMA journal_mode=WAL")
+                self._db.execute(f"PRAGMA synchronous={'FULL' if durable else 'NORMAL'}")
+            self._db.execute(f"PRAGMA foreign_keys={'ON' if foreign_keys else 'OFF'}")
+            if create and not self.read_only:
                 self._check_foreign_tables()
                 self._db.executescript(SCHEMA)
             else:
                 self._check_schema()
+            if not self.read_only:
+                self._add_result_ids()
         except sqlite3.DatabaseError as exc:
-            raise StoreError(f"{str(self.path)!r} is not a campaign store: {exc}") from None
+            raise StoreError(damaged_message(self.path, str(exc))) from None
         self.run_id: int | None = None
         self._run_started = time.monotonic()
+
+    def _add_result_ids(self) -> None:
+        """Stores from before result ids were kept get the column (NULL in old rows) and its unique index."""
+        for table in ("evaluations", "companion_results"):
+            columns = {row[1] for row in self._db.execute(f"PRAGMA table_info({table})")}
+            if "result_id" not in columns:
+                self._db.execute(f"ALTER TABLE {table} ADD COLUMN result_id TEXT")
+        self._db.executescript(RESULT_ID_INDEXES)
 
     def _check_foreign_tables(self) -> None:
         """A file holding tables of some other database is not made into a store."""
@@ -255,6 +348,13 @@ class CampaignStore:
         tables = {row[0] for row in self._db.execute("SELECT name FROM sqlite_master WHERE type='table'")}
         if "meta" not in tables or "evaluations" not in tables:
             raise StoreError(f"{str(self.path)!r} is not a campaign store (no meta or evaluations table)")
+
+    def is_blank(self) -> bool:
+        """True while nothing but the identity and runs is recorded (a start that failed before any work)."""
+        for table in ("generations", "evaluations", "individuals", "rankings", "stops"):
+            if self._db.execute(f"SELECT 1 FROM {table} LIMIT 1").fetchone() is not None:
+                return False
+        return True
 
     def close(self) -> None:
         """Close the connection (the WAL is checkpointed by SQLite)."""
@@ -292,6 +392,21 @@ class CampaignStore:
             }
             db.executemany("INSERT INTO meta(key, value) VALUES (?, ?)", rows.items())
         return True
+
+    def replace_identity(self, values: dict[str, str]) -> None:
+        """Give a blank store (a start that failed before any work) a new identity, in one transaction."""
+        with self.transaction() as db:
+            for table in ("generations", "evaluations", "individuals", "rankings", "stops"):
+                if db.execute(f"SELECT 1 FROM {table} LIMIT 1").fetchone() is not None:
+                    raise StoreError(f"{str(self.path)!r} already holds {table}; its configuration is fixed")
+            db.execute("DELETE FROM meta")
+            rows = {
+                "schema_version": str(SCHEMA_VERSION),
+                "created_utc": utc_now(),
+                "software_version": SOFTWARE_VERSION,
+                **values,
+            }
+            db.executemany("INSERT INTO meta(key, value) VALUES (?, ?)", rows.items())
 
     def set_meta(self, key: str, value: str) -> None:
         """Insert or replace one meta value."""
@@ -359,13 +474,18 @@ class CampaignStore:
         return TraceBlob(row[0], row[1], row[2], bytes(row[3]), None if row[4] is None else bytes(row[4]))
 
     def commit_evaluations(self, items: Sequence[tuple[Completed, dict[str, Any]]]) -> None:
-        """Commit results (with their campaign context) in one transaction, before they are acknowledged."""
+        """Commit results (with their campaign context) in one transaction, before they are acknowledged.
+
+        Idempotent: an index already recorded, and a result id (law, baseline or companion)
+        already recorded, are left as they are, so a result delivered twice is stored once.
+        """
         if not items:
             return
         now = utc_now()
         rows = []
         traces = []
         companions = []
+        seen_ids: set[str] = set()
         for completed, context in items:
             result = completed.result
             duty = (
@@ -376,6 +496,8 @@ class CampaignStore:
             switches = (
                 result.switch_count[0] if context.get("n_outputs", 1) == 1 else sum(result.switch_count)
             )
+            if completed.result_id is not None:
+                seen_ids.add(completed.result_id)
             rows.append(
                 (
                     completed.index,
@@ -396,10 +518,16 @@ class CampaignStore:
                     completed.source,
                     self.run_id or 0,
                     now,
+                    completed.result_id,
                 )
             )
-            for position, (source, companion) in enumerate(completed.companions):
-                companions.append((completed.index, position, source, companion.model_dump_json()))
+            for companion in completed.companions:
+                if companion.result_id is not None:
+                    if companion.result_id in seen_ids:
+                        continue
+                    seen_ids.add(companion.result_id)
+                result_json = companion.result.model_dump_json()
+                companions.append((completed.index, companion.source, result_json, companion.result_id))
             for kind, blob in (("short", completed.short_trace), ("full", completed.full_trace)):
                 if blob is not None:
                     traces.append(
@@ -415,27 +543,64 @@ class CampaignStore:
                         )
                     )
         with self.transaction() as db:
+            known = self._recorded_result_ids(db, seen_ids)
+            recorded = {
+                row[0]
+                for row in db.execute(
+                    f"SELECT idx FROM evaluations WHERE idx IN ({','.join('?' * len(rows))})",
+                    [row[0] for row in rows],
+                )
+            }
+            fresh = {row[0] for row in rows if row[0] not in recorded and row[18] not in known}
             db.executemany(
                 "INSERT INTO evaluations(idx, kind, purpose, generation, law_hash, merge_key, seed, j,"
                 " mean_cp, valid, baseline_idx, baseline_mean_cp, duty_cycle, switches, result_json, source,"
-                " run, committed_utc)"
-                " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                rows,
+                " run, committed_utc, result_id)"
+                " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                _first_per_index(row for row in rows if row[0] in fresh),
             )
             db.executemany(
-                "INSERT INTO traces(eval_idx, kind, start_sample, n_samples, n_channels, codec, cp, commands)"
-                " VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-                traces,
+                "INSERT OR IGNORE INTO traces(eval_idx, kind, start_sample, n_samples, n_channels, codec, cp,"
+                " commands) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                [trace for trace in traces if trace[0] in fresh],
             )
+            positions: dict[int, int] = {}
+            companion_rows = []
+            for eval_idx, source, result_json, result_id in companions:
+                if eval_idx in fresh and result_id not in known:
+                    position = positions[eval_idx] = positions.get(eval_idx, -1) + 1
+                    companion_rows.append((eval_idx, position, source, result_json, result_id))
             db.executemany(
-                "INSERT INTO companion_results(eval_idx, position, source, result_json) VALUES (?, ?, ?, ?)",
-                companions,
+                "INSERT INTO companion_results(eval_idx, position, source, result_json, result_id)"
+                " VALUES (?, ?, ?, ?, ?)",
+                companion_rows,
             )
             if self.run_id is not None:
                 db.execute(
                     "UPDATE runs SET last_active_utc = ?, elapsed_s = ? WHERE run = ?",
                     (now, time.monotonic() - self._run_started, self.run_id),
                 )
+
+    @staticmethod
+    def _recorded_result_ids(db: sqlite3.Connection, ids: set[str]) -> set[str]:
+        """Which of ``ids`` the store already holds (as an evaluation or a companion)."""
+        if not ids:
+            return set()
+        wanted = sorted(ids)
+        marks = ",".join("?" * len(wanted))
+        found: set[str] = set()
+        for table in ("evaluations", "companion_results"):
+            query = f"SELECT result_id FROM {table} WHERE result_id IN ({marks})"
+            found |= {row[0] for row in db.execute(query, wanted)}
+        return found
+
+    def result_ids(self) -> set[str]:
+        """Every loop result id recorded (evaluations and companions)."""
+        found: set[str] = set()
+        for table in ("evaluations", "companion_results"):
+            query = f"SELECT result_id FROM {table} WHERE result_id IS NOT NULL"
+            found |= {row[0] for row in self._db.execute(query)}
+        return found
 
     # ----- generations, individuals, laws ------------------------------------------------
 
@@ -584,3 +749,11 @@ class CampaignStore:
         """The highest generation with a ranking, or None."""
         row = self._db.execute("SELECT MAX(generation) FROM rankings").fetchone()
         return None if row is None or row[0] is None else int(row[0])
+
+
+def _first_per_index(rows: Iterable[tuple[Any, ...]]) -> list[tuple[Any, ...]]:
+    """The first row of each evaluation index (a batch holding one index twice keeps the first)."""
+    first: dict[int, tuple[Any, ...]] = {}
+    for row in rows:
+        first.setdefault(row[0], row)
+    return list(first.values())

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal, Protocol
+from typing import Any, Literal, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -59,6 +59,16 @@ class EvaluationTask:
 
 
 @dataclass(frozen=True)
+class Companion:
+    """A result made beside a task's own (a baseline measured on another loop, or a loop's re-baseline)."""
+
+    source: str
+    result: EvaluationResult
+    result_id: str | None = None
+    """The loop's id of this result: the store keeps each one once, however often it is delivered."""
+
+
+@dataclass(frozen=True)
 class Completed:
     """A finished task: its result and the traces it kept (already compressed)."""
 
@@ -67,8 +77,10 @@ class Completed:
     short_trace: TraceBlob | None = None
     full_trace: TraceBlob | None = None
     source: str = ""
-    companions: tuple[tuple[str, EvaluationResult], ...] = ()
-    """(source, result) made for the same task elsewhere (a baseline measured on every loop)."""
+    companions: tuple[Companion, ...] = ()
+    """Results made for the same task elsewhere (a baseline measured on every loop)."""
+    result_id: str | None = None
+    """The loop's id of the result (None from batch back ends, whose results are keyed by index only)."""
 
 
 class Evaluator(Protocol):
@@ -100,6 +112,15 @@ class Evaluator(Protocol):
 
     def close(self) -> None:
         """Release workers or connections (valves OFF on a loop)."""
+        ...
+
+
+@runtime_checkable
+class KeepsResults(Protocol):
+    """A back end that keeps results until they are acknowledged (a loop's spool)."""
+
+    def finish(self) -> None:
+        """The campaign ended: drop every result of it still kept (nobody will claim them)."""
         ...
 
 

@@ -7,7 +7,9 @@ silent is marked down and its queued work is sent again (to another loop, or to 
 it is back); the campaign waits while no loop is up. A loop that comes back without a
 baseline measures one before any law (kept as a companion of its next result).
 Evaluation ids carry the campaign and the evaluation index, so results a loop kept for a
-learner that died are claimed after a restart instead of being run again.
+learner that died are claimed after a restart (``welcome.unacked_eval_ids``) instead of being
+run again; results nobody will claim are ``forget``-ed when the campaign ends (docs/protocol.md,
+"Exactly once").
 """
 
 from __future__ import annotations
@@ -19,11 +21,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+from uuid import uuid4
 
 import numpy as np
 
 from learner.errors import EvaluatorError
-from learner.evaluators.base import Completed, EvaluationTask
+from learner.evaluators.base import Companion, Completed, EvaluationTask
 from learner.logs import get_logger
 from learner.traces import TraceBlob, encode_trace
 from protocol.constants import SAMPLE_RATE_HZ
@@ -33,8 +36,11 @@ from protocol.results import EvaluationResult
 RECONNECT_EVERY_S = 2.0
 SILENCE_PROBE_S = 3.0
 WARN_EVERY_S = 30.0
-RETRYABLE = ("queue_full", "no_baseline", "fault", "duplicate_eval_id")
-"""Rejections after which a law is queued again (the loop is busy, lost its baseline or is in FAULT)."""
+RETRYABLE = ("queue_full", "no_baseline", "fault", "already_delivered")
+"""Rejections after which a task is queued again (the loop is busy, lost its baseline, is in FAULT, or
+already delivered that eval_id: the next attempt has a new one)."""
+FORGET_BATCH = 1024
+"""Most eval ids in one ``forget`` request."""
 
 
 def eval_id(campaign_id: str, index: int, attempt: int) -> str:
@@ -51,9 +57,17 @@ def parse_eval_id(text: str, campaign_id: str) -> int | None:
     return int(index) if index.isdigit() and attempt.isdigit() else None
 
 
-def rebaseline_id(campaign_id: str, count: int) -> str:
-    """The id of a baseline the evaluator itself asks of a loop that came back without one."""
-    return f"c{campaign_id[:12]}-b{count}"
+def rebaseline_id(campaign_id: str, count: int, run: str = "") -> str:
+    """The id of a baseline the evaluator itself asks of a loop that came back without one.
+
+    ``run`` names the learner process, so a restarted learner never re-sends an id a loop already delivered.
+    """
+    return f"c{campaign_id[:12]}-b{run}{count}"
+
+
+def campaign_prefix(campaign_id: str) -> str:
+    """What every eval id of a campaign starts with."""
+    return f"c{campaign_id[:12]}-"
 
 
 @dataclass
@@ -71,6 +85,10 @@ class _Loop:
     needs_baseline: bool = False
     rebaselining: str | None = None
     companions: list[tuple[str, Any]] = field(default_factory=list)
+    loop_id: str | None = None
+    """The loop process's id at the last welcome: another one means the loop restarted."""
+    fault_reason: str | None = None
+    """Why the loop was last seen in FAULT (shown while the campaign waits), or None."""
 
 
 @dataclass
@@ -115,6 +133,13 @@ class LoopEvaluator:
         self._unacked: dict[int, list[tuple[_Loop, str]]] = {}
         self._ready: list[Completed] = []
         self._adopted: set[int] = set()
+        self._held: dict[int, tuple[_Loop, Any]] = {}
+        """Results that came before the campaign asked for their task (kept for a learner that died)."""
+        self._acknowledged: set[int] = set()
+        self._delivered: set[int] = set()
+        self._run = uuid4().hex[:6]
+        self.claimed = 0
+        """Results the loops had kept (spooled) that were claimed instead of being run again."""
         self._log = get_logger("lgpc.loop")
         self._last_warning = 0.0
 
@@ -147,19 +172,40 @@ class LoopEvaluator:
             loop.up, loop.next_retry_s = False, time.monotonic() + RECONNECT_EVERY_S
             return
         client.timeout_s = self._request_timeout_s
+        restarted = loop.loop_id is not None and welcome.loop_id != loop.loop_id
+        if restarted:
+            self._log.warning("loop_restarted", endpoint=loop.endpoint, previous_loop_id=loop.loop_id,
+                              loop_id=welcome.loop_id, unacked=len(welcome.unacked))
         loop.client, loop.welcome, loop.up = client, welcome, True
+        loop.loop_id = welcome.loop_id
+        loop.fault_reason = None
         loop.probe_after_s = max(SILENCE_PROBE_S, 3.0 * float(welcome.heartbeat_interval_s))
         loop.depth = max(1, min(self._depth, int(welcome.limits.queue_depth)))
         loop.needs_baseline = welcome.baseline_id is None and self._last_baseline is not None
         loop.rebaselining = None
-        for pending in [welcome.running, *welcome.queued]:
+        loop.companions.clear()
+        claimed = 0
+        for pending in [welcome.running, *welcome.queued, *welcome.unacked_eval_ids]:
             index = None if pending is None else parse_eval_id(pending, self._campaign_id)
-            if index is not None:
-                self._adopted.add(index)
-                loop.outstanding[index] = str(pending)
+            if index is None or index in self._acknowledged or index in self._delivered:
+                continue
+            claimed += pending in welcome.unacked_eval_ids
+            self._adopted.add(index)
+            loop.outstanding[index] = str(pending)
+            if index in self._tasks:
+                self._claim_queued(loop, self._tasks[index])
+        self.claimed += claimed
         self._log.info("loop_connected", endpoint=loop.endpoint, loop_id=welcome.loop_id, state=welcome.state,
-                       clock=welcome.clock, adopted=len(loop.outstanding), unacked=len(welcome.unacked),
-                       needs_baseline=loop.needs_baseline)
+                       clock=welcome.clock, adopted=len(loop.outstanding), claimed=claimed,
+                       unacked=len(welcome.unacked), needs_baseline=loop.needs_baseline)
+
+    def _claim_queued(self, loop: _Loop, task: EvaluationTask) -> None:
+        """A task queued again here is running or kept on ``loop``: wait for it there instead."""
+        with contextlib.suppress(ValueError):
+            self._queue.remove(task)
+        if task.kind == "baseline":
+            baseline = self._baselines.setdefault(task.index, _Baseline(task, set()))
+            baseline.waiting.add(loop.endpoint)
 
     def _check_rig(self, loop: _Loop, inputs: Sequence[str], max_instructions: int) -> None:
         welcome = loop.welcome
@@ -178,6 +224,9 @@ class LoopEvaluator:
             )
 
     def _mark_down(self, loop: _Loop, why: str) -> None:
+        if loop.client is not None and why.startswith("FAULT"):
+            with contextlib.suppress(Exception):
+                loop.fault_reason = loop.client.status().fault_reason or "unknown"
         if loop.client is not None:
             loop.client.close()
         loop.client, loop.up = None, False
@@ -190,16 +239,32 @@ class LoopEvaluator:
                 self._baselines[index].waiting.discard(loop.endpoint)
             elif index in self._tasks:
                 self._queue.appendleft(self._tasks[index])
-        self._log.warning("loop_down", endpoint=loop.endpoint, reason=why, requeued=len(requeued))
+        self._log.warning("loop_down", endpoint=loop.endpoint, reason=why, requeued=len(requeued),
+                          fault_reason=loop.fault_reason)
 
     # ----- the evaluator interface ------------------------------------------------------------
 
     def submit(self, tasks: Sequence[EvaluationTask]) -> None:
-        """Queue tasks; adopted ones (still running on a loop after a restart) are not sent again."""
+        """Queue tasks; adopted ones (running, queued or kept on a loop after a restart) are not sent."""
         for task in tasks:
             self._tasks[task.index] = task
-            if task.index not in self._adopted:
-                self._queue.append(task)
+            if task.kind == "baseline":
+                self._last_baseline = task
+            held = self._held.pop(task.index, None)
+            if held is not None and self._matches(task, held[1]):
+                if task.kind == "baseline":
+                    self._baselines[task.index] = _Baseline(task, {held[0].endpoint})
+                self._deliver(held[0], task, held[1])
+                continue
+            if held is not None:
+                self._forget(held[0], [held[1].eval_id])
+                self._attempts[task.index] = max(self._attempts.get(task.index, 0), 1)
+            if task.index in self._adopted:
+                if task.kind == "baseline":
+                    holders = {loop.endpoint for loop in self.loops if task.index in loop.outstanding}
+                    self._baselines[task.index] = _Baseline(task, holders)
+                continue
+            self._queue.append(task)
         self._dispatch()
 
     def collect(self, timeout_s: float) -> list[Completed]:
@@ -226,6 +291,7 @@ class LoopEvaluator:
         from learner.client import LoopClientError
 
         for index in indices:
+            self._acknowledged.add(index)
             for loop, result_id in self._unacked.pop(index, []):
                 if loop.up and loop.client is not None:
                     try:
@@ -236,6 +302,36 @@ class LoopEvaluator:
     def pending(self) -> int:
         """Tasks submitted and not yet collected."""
         return len(self._tasks)
+
+    def finish(self) -> None:
+        """The campaign ended: every result of it a loop still keeps is unwanted, so ``forget`` them all."""
+        from learner.client import LoopClientError
+
+        prefix = campaign_prefix(self._campaign_id)
+        for loop in self.loops:
+            if not loop.up or loop.client is None or not self._campaign_id:
+                continue
+            try:
+                kept = [eid for eid in loop.client.status().unacked_eval_ids if eid.startswith(prefix)]
+            except LoopClientError as exc:
+                self._log.warning("forget_failed", endpoint=loop.endpoint, reason=str(exc))
+                continue
+            self._forget(loop, kept)
+        self._held.clear()
+
+    def _forget(self, loop: _Loop, eval_ids: Sequence[str]) -> None:
+        """Tell ``loop`` to drop these results from its spool (nobody will claim them)."""
+        from learner.client import LoopClientError
+
+        if not eval_ids or loop.client is None:
+            return
+        try:
+            for start in range(0, len(eval_ids), FORGET_BATCH):
+                loop.client.forget(list(eval_ids[start : start + FORGET_BATCH]))
+        except LoopClientError as exc:
+            self._log.warning("forget_failed", endpoint=loop.endpoint, reason=str(exc))
+            return
+        self._log.info("results_forgotten", endpoint=loop.endpoint, count=len(eval_ids))
 
     def close(self) -> None:
         """Give every lease back (valves stay OFF on idle loops) and close the sockets."""
@@ -261,8 +357,11 @@ class LoopEvaluator:
         now = time.monotonic()
         if now - self._last_warning >= WARN_EVERY_S:
             self._last_warning = now
+            faults = {loop.endpoint: loop.fault_reason for loop in self.loops if loop.fault_reason}
             self._log.warning("no_loop_up", waiting_tasks=len(self._tasks),
-                              endpoints=[loop.endpoint for loop in self.loops])
+                              endpoints=[loop.endpoint for loop in self.loops], faults=faults,
+                              hint="the loop is in FAULT: fix the cause, then `reset` it" if faults
+                              else "is `lgpc loop` running at every endpoint?")
 
     def _dispatch(self) -> None:
         for loop in self.loops:
@@ -307,8 +406,12 @@ class LoopEvaluator:
                                    record_trace=task.short_trace_samples > 0 or task.full_trace, eval_id=name)
         except LoopRejectedError as exc:
             code = exc.code.value
-            if code in RETRYABLE and task.kind != "baseline":
-                self._queue.appendleft(task)
+            if code == "duplicate_eval_id":
+                loop.outstanding[task.index] = name
+                return True
+            if code in RETRYABLE:
+                if task.kind != "baseline":
+                    self._queue.appendleft(task)
                 if code == "no_baseline":
                     loop.needs_baseline = True
                 if code == "fault":
@@ -320,6 +423,10 @@ class LoopEvaluator:
             if task.kind != "baseline":
                 self._queue.appendleft(task)
             return False
+        accepted = loop.client.last_accepted
+        if accepted is not None and accepted.spooled:
+            self.claimed += 1
+            self._log.info("result_claimed", endpoint=loop.endpoint, eval_id=name)
         loop.outstanding[task.index] = name
         return True
 
@@ -330,13 +437,19 @@ class LoopEvaluator:
         loop.needs_baseline = False
 
     def _rebaseline(self, loop: _Loop) -> None:
-        from learner.client import LoopClientError
+        from learner.client import LoopClientError, LoopRejectedError
 
         assert self._last_baseline is not None
         self._rebaselines += 1
-        name = rebaseline_id(self._campaign_id, self._rebaselines)
+        name = rebaseline_id(self._campaign_id, self._rebaselines, self._run)
         try:
             self._send_baseline(loop, self._last_baseline, name)
+        except LoopRejectedError as exc:
+            if exc.code.value == "fault":
+                self._mark_down(loop, f"FAULT: {exc.message} (reset the loop to continue)")
+            elif exc.code.value not in RETRYABLE:
+                raise EvaluatorError(f"loop {loop.endpoint} rejected a baseline: {exc}") from None
+            return
         except LoopClientError as exc:
             self._mark_down(loop, f"baseline failed: {exc}")
             return
@@ -364,9 +477,23 @@ class LoopEvaluator:
             ):
                 loop.client.status()
             if loop.client.lease_lost:
-                self._mark_down(loop, "the loop gave the lease to another client")
+                self._lease_lost(loop)
         except LoopClientError as exc:
             self._mark_down(loop, str(exc))
+
+    def _lease_lost(self, loop: _Loop) -> None:
+        """The loop no longer knows our session: it restarted (new loop_id), or another client took it."""
+        from learner.client import LoopClientError
+
+        try:
+            now_id = loop.client.status().loop_id
+        except LoopClientError:
+            now_id = None
+        if now_id is not None and now_id != loop.loop_id:
+            self._mark_down(loop, f"the loop restarted (loop_id {loop.loop_id} -> {now_id})")
+            loop.next_retry_s = time.monotonic()
+        else:
+            self._mark_down(loop, "the loop gave the lease to another client")
 
     def _dropped(self, loop: _Loop, notice: Any) -> None:
         index = parse_eval_id(notice.eval_id or "", self._campaign_id)
@@ -376,6 +503,7 @@ class LoopEvaluator:
         if index is None or index not in loop.outstanding:
             return
         del loop.outstanding[index]
+        self._adopted.discard(index)
         self._log.warning("evaluation_dropped", endpoint=loop.endpoint, index=index,
                           code=notice.code.value, message=notice.message)
         if index in self._baselines:
@@ -387,7 +515,8 @@ class LoopEvaluator:
 
     def _result(self, loop: _Loop, message: Any) -> None:
         if message.eval_id.startswith(f"c{self._campaign_id[:12]}-b"):
-            loop.companions.append((message.result_id, message.result))
+            if all(result_id != message.result_id for result_id, _ in loop.companions):
+                loop.companions.append((message.result_id, message.result))
             if message.eval_id == loop.rebaselining:
                 loop.rebaselining = None
             return
@@ -397,20 +526,51 @@ class LoopEvaluator:
             return
         loop.outstanding.pop(index, None)
         self._adopted.discard(index)
+        if index in self._acknowledged:
+            loop.client.ack(message.result_id)
+            return
+        if index in self._delivered:
+            unacked = self._unacked.setdefault(index, [])
+            if all(result_id != message.result_id for _, result_id in unacked):
+                unacked.append((loop, message.result_id))
+            return
+        task = self._tasks.get(index)
+        if task is None:
+            self._held.setdefault(index, (loop, message))
+            return
+        self._deliver(loop, task, message)
+
+    def _matches(self, task: EvaluationTask, message: Any) -> bool:
+        """True when a kept result is of this task (same kind, and same law for a law)."""
+        result = message.result
+        if task.kind == "baseline":
+            return bool(result.kind == "baseline")
+        return task.law is not None and result.kind == "law" and result.law_hash == task.law.content_hash()
+
+    def _deliver(self, loop: _Loop, task: EvaluationTask, message: Any) -> None:
+        """A result of a task the campaign asked for: ready to collect (a baseline waits for every loop)."""
+        index = task.index
+        if any(result_id == message.result_id for _, result_id in self._unacked.get(index, [])):
+            return
         self._unacked.setdefault(index, []).append((loop, message.result_id))
         baseline = self._baselines.get(index)
         if baseline is not None:
-            baseline.results[loop.endpoint] = message
+            baseline.results.setdefault(loop.endpoint, message)
             baseline.waiting.discard(loop.endpoint)
             return
-        task = self._tasks.pop(index, None)
-        short, full = (None, None) if task is None else _law_traces(message.result, task)
+        if task.kind == "baseline":
+            return
+        self._tasks.pop(index, None)
+        self._delivered.add(index)
+        short, full = _law_traces(message.result, task)
         companions = self._take_companions(loop, index)
-        self._ready.append(Completed(index, message.result, short, full, loop.endpoint, companions))
+        self._ready.append(
+            Completed(index, message.result, short, full, loop.endpoint, companions, message.result_id)
+        )
 
-    def _take_companions(self, loop: _Loop, index: int) -> tuple[tuple[str, EvaluationResult], ...]:
+    def _take_companions(self, loop: _Loop, index: int) -> tuple[Companion, ...]:
         """Baselines this loop measured on its own since its last delivered result."""
-        taken = tuple((loop.endpoint, result) for _, result in loop.companions)
+        taken = tuple(Companion(loop.endpoint, result, result_id) for result_id, result in loop.companions)
         self._unacked.setdefault(index, []).extend((loop, result_id) for result_id, _ in loop.companions)
         loop.companions.clear()
         return taken
@@ -425,15 +585,22 @@ class LoopEvaluator:
                 continue
             order = [loop for loop in self.loops if loop.endpoint in baseline.results]
             first = baseline.results[order[0].endpoint]
-            companions = tuple((loop.endpoint, baseline.results[loop.endpoint].result) for loop in order[1:])
+            others = tuple(
+                Companion(loop.endpoint, baseline.results[loop.endpoint].result,
+                          baseline.results[loop.endpoint].result_id)
+                for loop in order[1:]
+            )
             trace = None
             if first.unforced_cp is not None:
                 payload = first.unforced_cp
                 cp = np.frombuffer(payload.data, dtype=np.float32).reshape(payload.shape).T
                 trace = encode_trace(cp, None, 0, baseline.task.trace_compression)
-            companions = self._take_companions(order[0], index) + companions
-            self._ready.append(Completed(index, first.result, trace, None, order[0].endpoint, companions))
+            companions = self._take_companions(order[0], index) + others
+            self._ready.append(
+                Completed(index, first.result, trace, None, order[0].endpoint, companions, first.result_id)
+            )
             self._tasks.pop(index, None)
+            self._delivered.add(index)
 
 
 def _law_traces(result: EvaluationResult, task: EvaluationTask) -> tuple[TraceBlob | None, TraceBlob | None]:

@@ -47,19 +47,20 @@ def test___commit___keeps_results_and_traces_by_index(tmp_path: Path) -> None:
     assert store.trace(1) is None
 
 
-def test___an_index___is_committed_once(tmp_path: Path) -> None:
+def test___an_index_delivered_twice___is_committed_once_and_the_first_kept(tmp_path: Path) -> None:
     store = CampaignStore(tmp_path / "c.sqlite")
     store.commit_evaluations([(completed(0), context(0))])
-    with pytest.raises(sqlite3.IntegrityError):
-        store.commit_evaluations([(completed(0), context(0))])
+    store.commit_evaluations([(completed(0, with_trace=False), context(0) | {"purpose": "again"})])
     assert len(store.recorded_evaluations()) == 1
+    assert store.query("SELECT purpose FROM evaluations")[0][0] == "baseline"
+    assert store.trace(0) is not None
 
 
 def test___a_failed_commit___leaves_nothing_behind(tmp_path: Path) -> None:
     store = CampaignStore(tmp_path / "c.sqlite")
     store.commit_evaluations([(completed(0), context(0))])
     with pytest.raises(sqlite3.IntegrityError):
-        store.commit_evaluations([(completed(5), context(5)), (completed(0), context(0))])
+        store.commit_evaluations([(completed(5), context(5)), (completed(6), context(6) | {"kind": None})])
     assert sorted(store.recorded_evaluations()) == [0]
     assert store.trace(5) is None
 
