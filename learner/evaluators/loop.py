@@ -223,7 +223,7 @@ class LoopEvaluator:
                 f"laws.max_instructions is {max_instructions}"
             )
 
-    def _mark_down(self, loop: _Loop, why: str) -> None:
+    def _mark_down(self, loop: _Loop, why: str, quiet: bool = False) -> None:
         if loop.client is not None and why.startswith("FAULT"):
             with contextlib.suppress(Exception):
                 loop.fault_reason = loop.client.status().fault_reason or "unknown"
@@ -239,8 +239,9 @@ class LoopEvaluator:
                 self._baselines[index].waiting.discard(loop.endpoint)
             elif index in self._tasks:
                 self._queue.appendleft(self._tasks[index])
-        self._log.warning("loop_down", endpoint=loop.endpoint, reason=why, requeued=len(requeued),
-                          fault_reason=loop.fault_reason)
+        if not quiet:
+            self._log.warning("loop_down", endpoint=loop.endpoint, reason=why, requeued=len(requeued),
+                              fault_reason=loop.fault_reason)
 
     # ----- the evaluator interface ------------------------------------------------------------
 
@@ -482,18 +483,14 @@ class LoopEvaluator:
             self._mark_down(loop, str(exc))
 
     def _lease_lost(self, loop: _Loop) -> None:
-        """The loop no longer knows our session: it restarted (new loop_id), or another client took it."""
-        from learner.client import LoopClientError
-
-        try:
-            now_id = loop.client.status().loop_id
-        except LoopClientError:
-            now_id = None
-        if now_id is not None and now_id != loop.loop_id:
-            self._mark_down(loop, f"the loop restarted (loop_id {loop.loop_id} -> {now_id})")
-            loop.next_retry_s = time.monotonic()
-        else:
-            self._mark_down(loop, "the loop gave the lease to another client")
+        """The loop no longer knows our session: it restarted (a new loop_id on ``hello``), or another
+        client took the lease. Say which, and take the lease again."""
+        previous = loop.loop_id
+        self._mark_down(loop, "lease lost", quiet=True)
+        self._connect(loop, self._request_timeout_s)
+        if not loop.up or loop.loop_id == previous:
+            self._log.warning("loop_down", endpoint=loop.endpoint,
+                              reason="the loop gave the lease to another client")
 
     def _dropped(self, loop: _Loop, notice: Any) -> None:
         index = parse_eval_id(notice.eval_id or "", self._campaign_id)
