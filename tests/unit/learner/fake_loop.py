@@ -123,7 +123,7 @@ class FakeRig(threading.Thread):
         self.socket.close(linger=0)
         self.context.term()
 
-    def _handle(self, request: Request) -> list[BaseModel]:
+    def _handle(self, request: Any) -> list[BaseModel]:
         kind = request.type
         if kind == "hello":
             self.session = uuid4().hex
