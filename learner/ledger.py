@@ -19,6 +19,7 @@ from learner.evaluators.base import (
     Completed,
     EvaluationTask,
     Evaluator,
+    KeepsResults,
     TaskKind,
     Timeline,
     task_seed,
@@ -140,11 +141,13 @@ class Ledger:
         outcomes: dict[int, Outcome] = {}
         waiting: dict[int, Request] = {}
         claimed: list[Completed] = []
+        replayed: list[int] = []
         for request in requests:
             index = request.task.index
             recorded = self.recorded.get(index)
             if recorded is not None:
                 self._check_same(request, recorded)
+                replayed.append(index)
                 trace = self.store.trace(recorded.idx) if want_trace else None
                 outcome = Outcome(recorded.idx, recorded.j, recorded.mean_cp, recorded.valid, True, trace)
                 outcomes[recorded.idx] = outcome
@@ -158,6 +161,10 @@ class Ledger:
                     self.evaluator.acknowledge([index])
                 else:
                     claimed.append(early)
+        if replayed and isinstance(self.evaluator, KeepsResults):
+            # A result committed just before the learner died was never acknowledged: the loop
+            # still keeps it (and re-sent it on connect); acknowledging the replayed index drops it.
+            self.evaluator.acknowledge(replayed)
         submit = [
             request.task for index, request in waiting.items() if all(c.index != index for c in claimed)
         ]

@@ -198,6 +198,28 @@ class LoopEvaluator:
         self._log.info("loop_connected", endpoint=loop.endpoint, loop_id=welcome.loop_id, state=welcome.state,
                        clock=welcome.clock, adopted=len(loop.outstanding), claimed=claimed,
                        unacked=len(welcome.unacked), needs_baseline=loop.needs_baseline)
+        self._take_resent(loop, len(welcome.unacked))
+
+    def _take_resent(self, loop: _Loop, expected: int) -> None:
+        """Take the results a loop re-sends after ``hello`` before sending it anything, so a result it
+        kept is claimed, not run again (also from loops whose welcome lacks ``unacked_eval_ids``)."""
+        from learner.client import LoopClientError
+        from protocol.messages import Rejected
+
+        received = 0
+        deadline = time.monotonic() + self._request_timeout_s
+        try:
+            while received < expected and (remaining := deadline - time.monotonic()) > 0:
+                message = loop.client.poll(remaining)
+                if message is None:
+                    break
+                if isinstance(message, Rejected):
+                    self._dropped(loop, message)
+                    continue
+                received += 1
+                self._result(loop, message)
+        except LoopClientError as exc:
+            self._mark_down(loop, str(exc))
 
     def _claim_queued(self, loop: _Loop, task: EvaluationTask) -> None:
         """A task queued again here is running or kept on ``loop``: wait for it there instead."""
@@ -293,7 +315,11 @@ class LoopEvaluator:
 
         for index in indices:
             self._acknowledged.add(index)
-            for loop, result_id in self._unacked.pop(index, []):
+            held = self._held.pop(index, None)
+            pending = self._unacked.pop(index, [])
+            if held is not None:
+                pending.append((held[0], held[1].result_id))
+            for loop, result_id in pending:
                 if loop.up and loop.client is not None:
                     try:
                         loop.client.ack(result_id)
@@ -305,7 +331,8 @@ class LoopEvaluator:
         return len(self._tasks)
 
     def finish(self) -> None:
-        """The campaign ended: every result of it a loop still keeps is unwanted, so ``forget`` them all."""
+        """The campaign ended: every result of it a loop still keeps is unwanted, so ``forget`` them all
+        (and ack those it re-sent, which also drops them from a loop that does not know ``forget``)."""
         from learner.client import LoopClientError
 
         prefix = campaign_prefix(self._campaign_id)
@@ -318,7 +345,7 @@ class LoopEvaluator:
                 self._log.warning("forget_failed", endpoint=loop.endpoint, reason=str(exc))
                 continue
             self._forget(loop, kept)
-        self._held.clear()
+        self.acknowledge(sorted(self._held))
 
     def _forget(self, loop: _Loop, eval_ids: Sequence[str]) -> None:
         """Tell ``loop`` to drop these results from its spool (nobody will claim them)."""
@@ -519,8 +546,7 @@ class LoopEvaluator:
             return
         index = parse_eval_id(message.eval_id, self._campaign_id)
         if index is None:
-            loop.client.ack(message.result_id)
-            return
+            return  # another campaign's or client's result: theirs to claim or forget
         loop.outstanding.pop(index, None)
         self._adopted.discard(index)
         if index in self._acknowledged:

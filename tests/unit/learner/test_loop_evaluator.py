@@ -58,24 +58,34 @@ CONFIG = small_config(refinements={"pre_evaluation": False}, stopping={"generati
 
 
 class _DyingStore(CampaignStore):
-    """A store whose learner dies (kill -9) at the start of commit number ``kill_after + 1``."""
+    """A store whose learner dies (kill -9) at the start of commit ``kill_after + 1`` (or, with
+    ``before_ack``, right after commit ``kill_after + 1``, before the loop is told)."""
 
-    def __init__(self, path: Path, kill_after: int | None) -> None:
+    def __init__(self, path: Path, kill_after: int | None, before_ack: bool) -> None:
         super().__init__(path, durable=True)
         self.left = kill_after
+        self.before_ack = before_ack
 
     def commit_evaluations(self, items: Any) -> None:
         if self.left is not None:
-            if self.left == 0:
+            if self.left == 0 and not self.before_ack:
                 raise _KilledError
             self.left -= 1
         super().commit_evaluations(items)
+        if self.left == -1 and self.before_ack:
+            raise _KilledError
 
 
-def _campaign(rig: FakeRig, path: Path, kill_after: int | None = None, restart_at: int | None = None) -> Any:
+def _campaign(
+    rig: FakeRig,
+    path: Path,
+    kill_after: int | None = None,
+    restart_at: int | None = None,
+    before_ack: bool = False,
+) -> Any:
     """Run the campaign on ``rig``; with ``kill_after`` the learner dies after that many commits."""
     evaluator = LoopEvaluator([rig.endpoint], connect_timeout_s=5.0, request_timeout_s=2.0)
-    store = _DyingStore(path, kill_after)
+    store = _DyingStore(path, kill_after, before_ack)
     seen = [0]
 
     def outcome(item: Outcome) -> None:
@@ -131,6 +141,18 @@ def test___learner_killed___kept_results_claimed_not_rerun_and_the_store_is_the_
     assert _campaign(rig, path) is not None
     assert max(rig.runs_per_index().values()) == 1, "an evaluation ran twice"
     assert rig.spool == {}, "results left on the loop after the campaign ended"
+    assert _rows(path) == _reference(tmp_path)
+
+
+def test___learner_killed_between_commit_and_ack___the_kept_result_is_acked_on_replay(
+    rig: FakeRig, tmp_path: Path
+) -> None:
+    path = tmp_path / "c.sqlite"
+    for kill_after in (2, 0, 3):
+        assert _campaign(rig, path, kill_after=kill_after, before_ack=True) is None
+    assert _campaign(rig, path) is not None
+    assert max(rig.runs_per_index().values()) == 1
+    assert rig.spool == {}
     assert _rows(path) == _reference(tmp_path)
 
 
