@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import signal
+import sqlite3
 import sys
 from collections.abc import Sequence
 from types import ModuleType
@@ -72,6 +73,14 @@ def run(argv: Sequence[str]) -> int:
         return int(args.handler(args))
     except LearnerError as exc:
         print(f"lgpc {name}: error: {exc}", file=sys.stderr)
+        return 2
+    except sqlite3.DatabaseError as exc:
+        store = getattr(args, "store", None) or getattr(args, "campaign", None) or "the campaign store"
+        print(
+            f"lgpc {name}: error: campaign store {store!r} failed while reading ({exc}); restore it "
+            f"from a backup, or save what can be read with `lgpc export --salvage {store} --out DIR`",
+            file=sys.stderr,
+        )
         return 2
     except KeyboardInterrupt:
         print(f"lgpc {name}: interrupted; run the same command again to resume", file=sys.stderr)

@@ -43,10 +43,10 @@ def resolve_campaign(args: argparse.Namespace) -> tuple[Any, int]:
 
     store_path = Path(args.store)
     stored: dict[str, str] = {}
-    if store_path.exists():
-        from learner.store import CampaignStore
+    from learner.store import CampaignStore, holds_campaign
 
-        store = CampaignStore(store_path)
+    if holds_campaign(store_path):
+        store = CampaignStore(store_path, create=False)
         try:
             stored = store.meta()
         finally:

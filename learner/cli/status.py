@@ -21,7 +21,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     """Print the campaign's summary, one generation a line, then its best laws."""
-    from learner.engine import render_pending_expressions
+    from learner.engine import pending_expressions
     from learner.export import best_laws
     from learner.store import CampaignStore
 
@@ -54,8 +54,12 @@ def run(args: argparse.Namespace) -> int:
             )
         if stops:
             print(f"stopped after generation {stops[0]['generation']}: {stops[0]['reason']}")
-        render_pending_expressions(store, [row["law_hash"] for row in best_laws(store, args.top)])
-        print_best(best_laws(store, args.top))
+        best = best_laws(store, args.top)
+        rendered = pending_expressions(store, [row["law_hash"] for row in best])
+        for law in best:
+            if law["law_hash"] in rendered:
+                law["exact_expression"], law["simplified_expression"] = rendered[law["law_hash"]]
+        print_best(best)
     finally:
         store.close()
     return 0
