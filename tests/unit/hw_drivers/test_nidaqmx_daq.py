@@ -1,13 +1,11 @@
-"""NidaqmxDaq against a driverless fake: autospecs of real nidaqmx classes, real ctypes symbols."""
+"""NidaqmxDaq against a driverless fake (tests.fakes.daqmx_clock): autospecs of real nidaqmx classes."""
 
 from __future__ import annotations
 
 import ctypes
-import types
 import warnings
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from typing import Any
-from unittest import mock
 
 import nidaqmx
 import nidaqmx.errors
@@ -17,7 +15,7 @@ import nidaqmx.system
 import numpy as np
 import pytest
 from nidaqmx import _lib
-from nidaqmx._lib import DaqFunctionImporter, DaqLibImporter, TaskHandle, c_bool32
+from nidaqmx._lib import DaqLibImporter, TaskHandle, c_bool32
 from nidaqmx.constants import (
     AcquisitionType,
     Level,
@@ -26,25 +24,13 @@ from nidaqmx.constants import (
     TerminalConfiguration,
 )
 from nidaqmx.error_codes import DAQmxErrors
-from nidaqmx.stream_readers import AnalogMultiChannelReader
-from nidaqmx.stream_writers import DigitalMultiChannelWriter
-from nidaqmx.system import DOExpirationState, DOPowerUpState, System, WatchdogTask
-from nidaqmx.task import Task
-from nidaqmx.task._in_stream import InStream
-from nidaqmx.task._out_stream import OutStream
-from nidaqmx.task._timing import Timing
-from nidaqmx.task.collections import AIChannelCollection, DOChannelCollection
+from nidaqmx.system import DOExpirationState, DOPowerUpState
 
 from hw_drivers.base import DaqBackend, DaqError, DaqNotFoundError, DaqReadError, DaqWriteError
 from hw_drivers.nidaqmx_daq import MAX_WATCHDOG_TIMEOUT_S, NidaqmxDaq, drive_valves_off
 from protocol.rig import RigConfig
+from tests.fakes.daqmx_clock import AI_CLOCK, FakeDaqmx
 
-# NIDAQmx.h prototypes, as the C side of the fake symbols.
-WAIT_PROTO = ctypes.CFUNCTYPE(ctypes.c_int32, TaskHandle, ctypes.c_double, ctypes.POINTER(c_bool32))
-SET_BOOL32_PROTO = ctypes.CFUNCTYPE(ctypes.c_int32, TaskHandle, c_bool32)
-ERROR_INFO_PROTO = ctypes.CFUNCTYPE(ctypes.c_int32, ctypes.c_void_p, ctypes.c_uint32)
-
-AI_CLOCK = "/Dev1/ai/SampleClock"
 OFF = (False, False, False, False)
 LATE_WARNING = 209802
 
@@ -62,195 +48,6 @@ def _rig_with_pitot_and_aux() -> RigConfig:
             {"name": "balance", "physical_channel": "Dev1/ai34", "min_v": -1, "max_v": 1},
         ],
     )
-
-
-class FakeDaqmx:
-    """nidaqmx without a driver: every object an autospec of the real class, every call logged."""
-
-    def __init__(self) -> None:
-        self.events: list[tuple[Any, ...]] = []
-        self.tasks: list[Any] = []
-        self.writers: list[Any] = []
-        self.readers: list[Any] = []
-        self.watchdogs: list[Any] = []
-        self.waits: list[int | None] = []
-        self.wait_script: list[tuple[int, bool]] = []
-        self.fail: dict[str, BaseException] = {}
-        self.read_error: BaseException | None = None
-        self.write_error: BaseException | None = None
-        self.power_up = {f"Dev1/port0/line{i}": PowerUpStates.HIGH for i in range(8)}
-        self.set_bool_calls: list[tuple[str, int | None, bool]] = []
-        self._samples = 0
-
-        self.task_cls = mock.create_autospec(Task, side_effect=self._new_task)
-        self.reader_cls = mock.create_autospec(
-            AnalogMultiChannelReader, side_effect=self._new_reader
-        )
-        self.writer_cls = mock.create_autospec(
-            DigitalMultiChannelWriter, side_effect=self._new_writer
-        )
-        self.watchdog_cls = mock.create_autospec(WatchdogTask, side_effect=self._new_watchdog)
-        self.system = mock.create_autospec(System, instance=True)
-        self.system.get_digital_power_up_states.side_effect = lambda device: [
-            DOPowerUpState(physical_channel=name, power_up_state=state)
-            for name, state in self.power_up.items()
-        ]
-        self.system_cls = mock.create_autospec(System)
-        self.system_cls.local.return_value = self.system
-
-        self._c_wait = WAIT_PROTO(self._wait)
-        self._c_conv = SET_BOOL32_PROTO(lambda h, v: self._set_bool("conv", h, v))
-        self._c_report = SET_BOOL32_PROTO(lambda h, v: self._set_bool("report", h, v))
-        self._c_error_info = ERROR_INFO_PROTO(self._error_info)
-        self.library = types.SimpleNamespace(
-            DAQmxWaitForNextSampleClock=self._c_wait,
-            DAQmxSetRealTimeConvLateErrorsToWarnings=self._c_conv,
-            DAQmxSetRealTimeReportMissedSamp=self._c_report,
-            DAQmxGetExtendedErrorInfo=self._c_error_info,
-        )
-        self.lib_importer = mock.create_autospec(DaqLibImporter, instance=True)
-        self.lib_importer.windll = DaqFunctionImporter(self.library)
-        self.lib_importer.cdll = self.lib_importer.windll
-        self.lib_importer.encoding = "utf-8"
-
-    def install(self, monkeypatch: pytest.MonkeyPatch) -> None:
-        monkeypatch.setattr(nidaqmx, "Task", self.task_cls)
-        monkeypatch.setattr(nidaqmx.stream_readers, "AnalogMultiChannelReader", self.reader_cls)
-        monkeypatch.setattr(nidaqmx.stream_writers, "DigitalMultiChannelWriter", self.writer_cls)
-        monkeypatch.setattr(nidaqmx.system, "WatchdogTask", self.watchdog_cls)
-        monkeypatch.setattr(nidaqmx.system, "System", self.system_cls)
-        monkeypatch.setattr(_lib, "lib_importer", self.lib_importer)
-
-    def _maybe_fail(self, key: str) -> None:
-        if key in self.fail:
-            raise self.fail.pop(key)
-
-    def _new_task(self, new_task_name: str = "", *, grpc_options: Any = None) -> Any:
-        index = len(self.tasks)
-        task = mock.create_autospec(Task, instance=True)
-        task._handle = TaskHandle(0x1000 + index)
-        task.ai_channels = mock.create_autospec(AIChannelCollection, instance=True)
-        task.do_channels = mock.create_autospec(DOChannelCollection, instance=True)
-        task.timing = mock.create_autospec(Timing, instance=True)
-        task.timing.samp_clk_term = AI_CLOCK
-        task.in_stream = mock.create_autospec(InStream, instance=True)
-        task.out_stream = mock.create_autospec(OutStream, instance=True)
-        task.in_stream._task = task
-        task.out_stream._task = task
-
-        def logged(action: str) -> Callable[[], None]:
-            def run() -> None:
-                self.events.append((action, index))
-                self._maybe_fail(f"{self.kind(task)}.{action}")
-
-            return run
-
-        task.start.side_effect = logged("start")
-        task.stop.side_effect = logged("stop")
-        task.close.side_effect = logged("close")
-
-        def timing(*args: Any, **kwargs: Any) -> None:
-            self._maybe_fail(f"{self.kind(task)}.timing")
-
-        task.timing.cfg_samp_clk_timing.side_effect = timing
-
-        def add_ai(*args: Any, **kwargs: Any) -> None:
-            self._maybe_fail("ai.add_chan")
-
-        task.ai_channels.add_ai_voltage_chan.side_effect = add_ai
-        self.tasks.append(task)
-        return task
-
-    def kind(self, task: Any) -> str:
-        if task.ai_channels.add_ai_voltage_chan.called:
-            return "ai"
-        if task.timing.cfg_samp_clk_timing.called:
-            return "do"
-        return "static"
-
-    def index(self, task: Any) -> int:
-        return self.tasks.index(task)
-
-    def _new_reader(self, task_in_stream: Any) -> Any:
-        reader = mock.create_autospec(AnalogMultiChannelReader, instance=True)
-
-        def read_one_sample(data: np.ndarray, timeout: float = 10) -> None:
-            if self.read_error is not None:
-                raise self.read_error
-            self._samples += 1
-            data[:] = np.arange(data.size) * 0.01 + self._samples
-
-        reader.read_one_sample.side_effect = read_one_sample
-        self.readers.append((reader, task_in_stream._task))
-        return reader
-
-    def _new_writer(self, task_out_stream: Any, auto_start: Any = None) -> Any:
-        writer = mock.create_autospec(DigitalMultiChannelWriter, instance=True)
-        index = self.index(task_out_stream._task)
-
-        def write_one_sample_one_line(data: np.ndarray, timeout: float = 10) -> None:
-            if self.write_error is not None and self.kind(self.tasks[index]) == "do":
-                raise self.write_error
-            assert data.dtype == np.bool_
-            self.events.append(("write", index, tuple(bool(x) for x in data)))
-
-        writer.write_one_sample_one_line.side_effect = write_one_sample_one_line
-        self.writers.append((writer, index, auto_start))
-        return writer
-
-    def _new_watchdog(
-        self, device_name: str, task_name: str = "", timeout: float = 10, grpc_options: Any = None
-    ) -> Any:
-        watchdog = mock.create_autospec(WatchdogTask, instance=True)
-        watchdog.expired = False
-        for action in ("start", "stop", "close", "reset_timer", "clear_expiration"):
-            getattr(watchdog, action).side_effect = self._watchdog_logger(action)
-        self.watchdogs.append((watchdog, device_name, timeout))
-        return watchdog
-
-    def _watchdog_logger(self, action: str) -> Callable[[], None]:
-        def run() -> None:
-            self.events.append(("watchdog", action))
-            self._maybe_fail(f"watchdog.{action}")
-
-        return run
-
-    def _wait(self, handle: int | None, timeout: float, is_late: Any) -> int:
-        self.waits.append(handle)
-        code, late = self.wait_script.pop(0) if self.wait_script else (0, False)
-        is_late[0] = 1 if late else 0
-        return code
-
-    def _set_bool(self, name: str, handle: int | None, value: Any) -> int:
-        flag = value.value if isinstance(value, ctypes.c_uint) else value
-        self.set_bool_calls.append((name, handle, bool(flag)))
-        return 0
-
-    def _error_info(self, buffer: int | None, size: int) -> int:
-        text = b"Fake DAQmx error description."
-        assert buffer is not None
-        ctypes.memmove(buffer, text + b"\0", min(size, len(text) + 1))
-        return 0
-
-    # views
-    def tasks_of(self, kind: str) -> list[Any]:
-        return [t for t in self.tasks if self.kind(t) == kind]
-
-    def ai(self) -> Any:
-        (task,) = self.tasks_of("ai")
-        return task
-
-    def do(self) -> Any:
-        (task,) = self.tasks_of("do")
-        return task
-
-    def watchdog(self) -> Any:
-        (entry,) = self.watchdogs
-        return entry[0]
-
-    def writes(self, kind: str) -> list[tuple[bool, ...]]:
-        writes = [e for e in self.events if e[0] == "write"]
-        return [e[2] for e in writes if self.kind(self.tasks[e[1]]) == kind]
 
 
 @pytest.fixture
