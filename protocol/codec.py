@@ -49,14 +49,58 @@ def encode_map(data: dict[str, Any]) -> bytes:
     return packed
 
 
-def _unpack(data: bytes, max_bytes: int) -> dict[str, Any]:
+MAX_MAP_LEN: int = 64
+"""No map in a request has more keys than this (a request has at most 8 fields, a law 5)."""
+
+MIN_MAX_ARRAY_LEN: int = 1024
+"""Arrays in a request hold at most max(this, max_instructions) elements (``forget.eval_ids`` 1024)."""
+
+
+class _NonStringKeyError(Exception):
+    """A map key that is not a str (bin, int, ...), found while unpacking."""
+
+
+def _string_keys(obj: dict[Any, Any]) -> dict[str, Any]:
+    for key in obj:
+        if type(key) is not str:
+            kind = "bin" if isinstance(key, bytes) else type(key).__name__
+            raise _NonStringKeyError(f"map keys must be strings; found the {kind} key {key!r:.40}")
+    return obj
+
+
+def _unpack(data: bytes, max_bytes: int, max_array_len: int, max_map_len: int) -> dict[str, Any]:
+    """Size, then msgpack with string keys only; arrays and maps beyond the limits stop unpacking at once."""
     if len(data) > max_bytes:
         raise ProtocolError(
             ErrorCode.MESSAGE_TOO_LARGE,
             f"message of {len(data)} bytes exceeds max_message_bytes = {max_bytes}",
         )
     try:
-        obj = msgpack.unpackb(data, raw=False, strict_map_key=True, use_list=True)
+        obj = msgpack.unpackb(
+            data,
+            raw=False,
+            strict_map_key=False,
+            use_list=True,
+            object_hook=_string_keys,
+            max_array_len=max_array_len,
+            max_map_len=max_map_len,
+        )
+    except _NonStringKeyError as exc:
+        raise ProtocolError(ErrorCode.BAD_ENCODING, str(exc)) from None
+    except ValueError as exc:
+        text = str(exc)
+        if text.endswith(f"exceeds max_array_len({max_array_len})"):
+            raise ProtocolError(
+                ErrorCode.MESSAGE_TOO_LARGE,
+                f"an array of {text.split()[0]} elements exceeds the longest a request may hold "
+                f"({max_array_len}: instructions up to max_instructions, forget.eval_ids up to 1024)",
+            ) from None
+        if text.endswith(f"exceeds max_map_len({max_map_len})"):
+            raise ProtocolError(
+                ErrorCode.MESSAGE_TOO_LARGE,
+                f"a map of {text.split()[0]} keys exceeds the most a request may hold ({max_map_len})",
+            ) from None
+        raise ProtocolError(ErrorCode.BAD_ENCODING, f"not a msgpack message ({text[:80]})") from None
     except Exception as exc:  # msgpack raises several unrelated types on garbage
         raise ProtocolError(ErrorCode.BAD_ENCODING, f"not a msgpack message ({type(exc).__name__})") from None
     if not isinstance(obj, dict):
@@ -69,15 +113,24 @@ def _envelope(obj: dict[str, Any], known: frozenset[str], direction: str) -> int
     if not (
         request_id is None
         or type(request_id) is int
-        or (isinstance(request_id, str) and len(request_id) <= 64)
+        or (type(request_id) is str and len(request_id) <= 64)
     ):
         raise ProtocolError(
-            ErrorCode.BAD_ENVELOPE, "id must be nil, an integer or a string of at most 64 characters"
+            ErrorCode.BAD_ENVELOPE,
+            f"id must be nil, an integer or a string of at most 64 characters, got {_kind(request_id)}",
         )
-    version = obj.get("v")
+    if "v" not in obj:
+        raise ProtocolError(
+            ErrorCode.BAD_ENVELOPE,
+            f"v (the protocol version, the integer {PROTOCOL_VERSION}) is missing",
+            request_id,
+        )
+    version = obj["v"]
     if type(version) is not int:
         raise ProtocolError(
-            ErrorCode.BAD_ENVELOPE, "v (the protocol version, an integer) is missing", request_id
+            ErrorCode.BAD_ENVELOPE,
+            f"v must be the protocol version, the integer {PROTOCOL_VERSION}; got {_kind(version)}",
+            request_id,
         )
     if version != PROTOCOL_VERSION:
         raise ProtocolError(
@@ -85,9 +138,11 @@ def _envelope(obj: dict[str, Any], known: frozenset[str], direction: str) -> int
             f"protocol version {version} is not supported; this loop speaks v = {PROTOCOL_VERSION}",
             request_id,
         )
-    kind = obj.get("type")
-    if not isinstance(kind, str):
+    if "type" not in obj:
         raise ProtocolError(ErrorCode.BAD_ENVELOPE, "type (a string) is missing", request_id)
+    kind = obj["type"]
+    if type(kind) is not str:
+        raise ProtocolError(ErrorCode.BAD_ENVELOPE, f"type must be a string, got {_kind(kind)}", request_id)
     if kind not in known:
         raise ProtocolError(
             ErrorCode.UNKNOWN_TYPE,
@@ -95,6 +150,17 @@ def _envelope(obj: dict[str, Any], known: frozenset[str], direction: str) -> int
             request_id,
         )
     return request_id
+
+
+def _kind(value: object) -> str:
+    """A wire value's msgpack type for a message: bin, str of 70 characters, bool, float, ..."""
+    if isinstance(value, bytes):
+        return "bin"
+    if isinstance(value, str):
+        return f"a string of {len(value)} characters"
+    if value is None:
+        return "nil"
+    return {"list": "an array", "dict": "a map"}.get(type(value).__name__, type(value).__name__)
 
 
 def describe_validation_error(exc: ValidationError, limit: int = 3) -> str:
@@ -116,7 +182,7 @@ def decode_request(
     max_instructions: int = DEFAULT_MAX_INSTRUCTIONS,
 ) -> Request:
     """Validate bytes from a client; laws longer than ``max_instructions`` are ``invalid_law``."""
-    obj = _unpack(data, max_bytes)
+    obj = _unpack(data, max_bytes, max(MIN_MAX_ARRAY_LEN, max_instructions), MAX_MAP_LEN)
     request_id = _envelope(obj, REQUEST_TYPES, "request")
     try:
         return REQUEST_ADAPTER.validate_python(obj, context={"max_instructions": max_instructions})
@@ -129,7 +195,7 @@ def decode_request(
 
 def decode_reply(data: bytes, *, max_bytes: int = 1 << 30) -> Reply:
     """Validate bytes from the loop."""
-    obj = _unpack(data, max_bytes)
+    obj = _unpack(data, max_bytes, max_bytes, max_bytes)
     request_id = _envelope(obj, REPLY_TYPES, "reply")
     try:
         return REPLY_ADAPTER.validate_python(obj)
@@ -182,6 +248,8 @@ def probe() -> None:
 
 __all__ = [
     "DEFAULT_MAX_MESSAGE_BYTES",
+    "MAX_MAP_LEN",
+    "MIN_MAX_ARRAY_LEN",
     "decode_reply",
     "decode_request",
     "describe_validation_error",

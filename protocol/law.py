@@ -11,9 +11,19 @@ import hashlib
 import math
 from collections.abc import Mapping, Sequence
 from functools import cached_property, lru_cache
-from typing import Any, Literal, NamedTuple
+from typing import Annotated, Any, Literal, NamedTuple
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    StrictInt,
+    StrictStr,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
+from pydantic import Strict as _Strict
 
 from protocol.constants import HARMONIC_FREQUENCIES_HZ, MORLET_CENTRE_FREQUENCIES_HZ, N_SENSORS
 from protocol.inputs import INPUT_SYNTAX_HELP, InputKind, parse_input
@@ -47,6 +57,11 @@ _CANONICAL_INPUTS: frozenset[str] = frozenset(
 DEFAULT_MAX_INSTRUCTIONS: int = 256
 """Upper bound used when the validating context names none (the loop sets its own)."""
 
+Row = tuple[StrictInt, StrictInt, StrictInt, StrictInt]
+"""[operand1, operand2, operator, destination]: integers only (no bool, float or string)."""
+StrictFloat = Annotated[float, _Strict()]
+"""A float or an integer, never a bool or a string."""
+
 
 def check_operator_names(names: Sequence[str]) -> None:
     """Raise ValueError naming the first unknown operator (or an empty list) and what to use."""
@@ -77,12 +92,12 @@ class LawSpec(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    instructions: list[tuple[int, int, int, int]] = Field(
+    instructions: list[Row] = Field(
         description="N_i x 4 rows: operand1, operand2, operator index, destination (0-based)",
     )
-    operators: list[str] = Field(default_factory=lambda: list(OPERATOR_NAMES))
-    constants: list[float] = Field(default_factory=list, max_length=256)
-    inputs: list[str] = Field(min_length=1, max_length=256)
+    operators: list[StrictStr] = Field(default_factory=lambda: list(OPERATOR_NAMES))
+    constants: list[StrictFloat] = Field(default_factory=list, max_length=256)
+    inputs: list[StrictStr] = Field(min_length=1, max_length=256)
     n_outputs: Literal[1, 4] = 1
 
     @property
@@ -132,15 +147,21 @@ class LawSpec(BaseModel):
             check_input_names(value)
         return value
 
-    @field_validator("instructions")
+    @field_validator("n_outputs", mode="before")
     @classmethod
-    def _length_within_limit(
-        cls, value: list[tuple[int, int, int, int]], info: ValidationInfo
-    ) -> list[tuple[int, int, int, int]]:
+    def _integer_outputs(cls, value: Any) -> Any:
+        if type(value) is not int:
+            raise ValueError(f"n_outputs must be 1 or 4 (an integer); got {value!r:.20}")
+        return value
+
+    @field_validator("instructions", mode="before")
+    @classmethod
+    def _length_within_limit(cls, value: Any, info: ValidationInfo) -> Any:
+        """Checked before any row is validated, so an oversized program is refused at once."""
         limit = DEFAULT_MAX_INSTRUCTIONS
         if isinstance(info.context, dict):
             limit = int(info.context.get("max_instructions", limit))
-        if len(value) > limit:
+        if isinstance(value, list | tuple) and len(value) > limit:
             raise ValueError(
                 f"{len(value)} instructions exceed the configured maximum of {limit}; "
                 "shorten the program (remove non-effective instructions) or raise max_instructions"

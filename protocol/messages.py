@@ -33,10 +33,16 @@ class _Message(BaseModel):
     id: RequestId = None
 
 
+class _Request(_Message):
+    """A request: every field exactly its msgpack type (no bin for str, no bool or str for numbers)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
+
+
 # --------------------------------------------------------------------------- requests
 
 
-class Hello(_Message):
+class Hello(_Request):
     """Take the lease (or take it back after a reconnect); the reply is ``welcome``."""
 
     type: Literal["hello"] = "hello"
@@ -44,7 +50,7 @@ class Hello(_Message):
     client_version: str = Field(default="", max_length=64)
 
 
-class Evaluate(_Message):
+class Evaluate(_Request):
     """Queue one evaluation of a law, or of a recorded command sequence (``replay``)."""
 
     type: Literal["evaluate"] = "evaluate"
@@ -62,7 +68,7 @@ class Evaluate(_Message):
         return self
 
 
-class Baseline(_Message):
+class Baseline(_Request):
     """Queue a baseline: the evaluation timeline with valves OFF throughout."""
 
     type: Literal["baseline"] = "baseline"
@@ -75,47 +81,47 @@ class Baseline(_Message):
     record_trace: bool = False
 
 
-class StatusRequest(_Message):
+class StatusRequest(_Request):
     """Ask for the loop's state; anyone may ask, no lease needed."""
 
     type: Literal["status"] = "status"
 
 
-class Abort(_Message):
+class Abort(_Request):
     """Drop one queued or running evaluation (``eval_id``) or all of them (``eval_id`` nil)."""
 
     type: Literal["abort"] = "abort"
     eval_id: Name | None = None
 
 
-class Ack(_Message):
+class Ack(_Request):
     """The client has stored result ``result_id``: the loop deletes it from its spool."""
 
     type: Literal["ack"] = "ack"
     result_id: Name
 
 
-class HeartbeatRequest(_Message):
+class HeartbeatRequest(_Request):
     """Keeps the lease alive; ``session`` (from ``welcome``) lets a second socket of the holder send it."""
 
     type: Literal["heartbeat"] = "heartbeat"
     session: str | None = Field(default=None, max_length=64)
 
 
-class Reset(_Message):
+class Reset(_Request):
     """Leave FAULT for IDLE once the cause is fixed."""
 
     type: Literal["reset"] = "reset"
 
 
-class Forget(_Message):
+class Forget(_Request):
     """The client no longer wants these results (resume, campaign end): the loop drops them from its spool."""
 
     type: Literal["forget"] = "forget"
     eval_ids: list[Name] = Field(min_length=1, max_length=1024)
 
 
-class Bye(_Message):
+class Bye(_Request):
     """Give up the lease: the running evaluation finishes (its result is kept), the queue is dropped."""
 
     type: Literal["bye"] = "bye"
@@ -303,11 +309,14 @@ class Error(_Message):
 
 
 class HeartbeatReply(_Message):
-    """The loop is alive: the reply to a ``heartbeat`` and, unsolicited, every heartbeat interval."""
+    """The loop is alive: the reply to a ``heartbeat`` (``solicited``) and, unsolicited, every interval."""
 
     type: Literal["heartbeat"] = "heartbeat"
     state: str
     unacked: int = 0
+    solicited: bool = Field(
+        default=False, description="true in the reply to a heartbeat request, false when sent unasked"
+    )
 
 
 class Ok(_Message):

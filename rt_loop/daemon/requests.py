@@ -465,7 +465,8 @@ class RequestHandlers:
         if server is not None and not server.touch(identity, request.session):
             self._lease_gate(identity, request.id)
             return
-        self._send(identity, HeartbeatReply(id=request.id, state=self.state.value, unacked=len(self.spool)))
+        reply = HeartbeatReply(id=request.id, state=self.state.value, unacked=len(self.spool), solicited=True)
+        self._send(identity, reply)
 
     def _on_reset(self, identity: bytes, request: Reset) -> None:
         if not self._lease_gate(identity, request.id):

@@ -1,7 +1,10 @@
 """Every kind of bad law keeps its exact error: pydantic's error list and the loop's message.
 
 The expected texts were recorded from the validators before the decode fast path; clients
-and the lead's documentation quote them, so a faster check must reproduce them exactly.
+and the lead's documentation quote them, so a faster check must reproduce them exactly. Four
+changed on purpose when the wire became strict (a string or a float is no register, a string
+no constant, "4" no n_outputs): "string constant", "n_outputs string", "fractional register",
+"string register".
 """
 
 from __future__ import annotations
@@ -213,8 +216,8 @@ EXPECTED: dict[str, tuple[str, str, str]] = {
     ),
     "string constant": (
         "invalid_law",
-        ("law.constants.0: Input should be a valid number, unable to parse string as a number"),
-        "3cb1cfd0828458c6",
+        ("law.constants.0: Input should be a valid number"),
+        "c2655d03f1bef619",
     ),
     "too many constants": (
         "invalid_law",
@@ -278,8 +281,8 @@ EXPECTED: dict[str, tuple[str, str, str]] = {
     ),
     "n_outputs string": (
         "invalid_law",
-        ("law.n_outputs: Input should be 1 or 4"),
-        "796ecf08df8ccef2",
+        ("law.n_outputs: Value error, n_outputs must be 1 or 4 (an integer); got '4'"),
+        "6fefe364eb9a2ba3",
     ),
     "extra key": (
         "invalid_law",
@@ -298,13 +301,13 @@ EXPECTED: dict[str, tuple[str, str, str]] = {
     ),
     "fractional register": (
         "invalid_law",
-        ("law.instructions.0.1: Input should be a valid integer, got a number with a fractional part"),
-        "026b17c41176be3f",
+        ("law.instructions.0.1: Input should be a valid integer"),
+        "9c027893c339a2a8",
     ),
     "string register": (
         "invalid_law",
-        ("law.instructions.0.1: Input should be a valid integer, unable to parse string as an integer"),
-        "8896f2218a5641f7",
+        ("law.instructions.0.1: Input should be a valid integer"),
+        "684d092b601b1d23",
     ),
     "null register": (
         "invalid_law",

@@ -1,0 +1,1 @@
+"""A loop-protocol client written from docs/protocol.md alone (no lgpc imports)."""
