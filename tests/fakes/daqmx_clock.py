@@ -324,40 +324,55 @@ class FakeDaqmx:
     def index(self, task: Any) -> int:
         return self.tasks.index(task)
 
+    def _read(self, data: np.ndarray) -> None:
+        if self.read_error is not None:
+            raise self.read_error
+        self._samples += 1
+        if self.sample_volts is not None:
+            data.fill(self.sample_volts)
+        else:
+            data[:] = np.arange(data.size) * 0.01 + self._samples
+
+    def _write(self, index: int, data: np.ndarray) -> None:
+        is_do = self.kind(self.tasks[index]) == "do"
+        if self.write_error is not None and is_do:
+            raise self.write_error
+        if is_do and any(timer.locks_lines for timer in self.timers):
+            raise nidaqmx.errors.DaqWriteError(
+                "Write failed, because the watchdog timer expired.",
+                DAQmxErrors.WRITE_FAILED_BECAUSE_WATCHDOG_EXPIRED.value,
+                0,
+            )
+        assert data.dtype == np.bool_
+        levels = tuple(bool(x) for x in data)
+        self.do_lines = levels
+        self._log(("write", index, levels))
+
     def _new_reader(self, task_in_stream: Any) -> Any:
+        task = task_in_stream._task
+        if self.timed:
+            light = TimedReader(self)
+            self.readers.append((light, task))
+            return light
         reader = mock.create_autospec(AnalogMultiChannelReader, instance=True)
 
         def read_one_sample(data: np.ndarray, timeout: float = 10) -> None:
-            if self.read_error is not None:
-                raise self.read_error
-            self._samples += 1
-            if self.sample_volts is not None:
-                data.fill(self.sample_volts)
-            else:
-                data[:] = np.arange(data.size) * 0.01 + self._samples
+            self._read(data)
 
         reader.read_one_sample.side_effect = read_one_sample
-        self.readers.append((reader, task_in_stream._task))
+        self.readers.append((reader, task))
         return reader
 
     def _new_writer(self, task_out_stream: Any, auto_start: Any = None) -> Any:
-        writer = mock.create_autospec(DigitalMultiChannelWriter, instance=True)
         index = self.index(task_out_stream._task)
+        if self.timed and self.kind(self.tasks[index]) == "do":
+            light = TimedWriter(self, index)
+            self.writers.append((light, index, auto_start))
+            return light
+        writer = mock.create_autospec(DigitalMultiChannelWriter, instance=True)
 
         def write_one_sample_one_line(data: np.ndarray, timeout: float = 10) -> None:
-            is_do = self.kind(self.tasks[index]) == "do"
-            if self.write_error is not None and is_do:
-                raise self.write_error
-            if is_do and any(timer.locks_lines for timer in self.timers):
-                raise nidaqmx.errors.DaqWriteError(
-                    "Write failed, because the watchdog timer expired.",
-                    DAQmxErrors.WRITE_FAILED_BECAUSE_WATCHDOG_EXPIRED.value,
-                    0,
-                )
-            assert data.dtype == np.bool_
-            levels = tuple(bool(x) for x in data)
-            self.do_lines = levels
-            self._log(("write", index, levels))
+            self._write(index, data)
 
         writer.write_one_sample_one_line.side_effect = write_one_sample_one_line
         self.writers.append((writer, index, auto_start))
@@ -366,23 +381,16 @@ class FakeDaqmx:
     def _new_watchdog(
         self, device_name: str, task_name: str = "", timeout: float = 10, grpc_options: Any = None
     ) -> Any:
-        watchdog = mock.create_autospec(WatchdogTask, instance=True)
         if self.timed:
             timer = WatchdogTimer(timeout, self.now_ns)
             self.timers.append(timer)
-            type(watchdog).expired = property(lambda _self: timer.expired)
-            actions: dict[str, Callable[[], None]] = {
-                "start": timer.start,
-                "stop": timer.stop,
-                "close": timer.close,
-                "reset_timer": timer.reset_timer,
-                "clear_expiration": timer.clear_expiration,
-            }
-        else:
-            watchdog.expired = False
-            actions = {}
+            light = TimedWatchdog(self, timer)
+            self.watchdogs.append((light, device_name, timeout))
+            return light
+        watchdog = mock.create_autospec(WatchdogTask, instance=True)
+        watchdog.expired = False
         for action in ("start", "stop", "close", "reset_timer", "clear_expiration"):
-            getattr(watchdog, action).side_effect = self._watchdog_logger(action, actions.get(action))
+            getattr(watchdog, action).side_effect = self._watchdog_logger(action)
         self.watchdogs.append((watchdog, device_name, timeout))
         return watchdog
 
@@ -439,6 +447,70 @@ class FakeDaqmx:
         return [e[2] for e in writes if self.kind(self.tasks[e[1]]) == kind]
 
 
+class TimedReader:
+    """The AI stream reader of the timed fake: the real method's signature, no mock bookkeeping.
+
+    A 2 kHz loop calls it every 0.5 ms; an autospec mock costs about 100 us a call and records
+    every call, which would make the fake itself late. ``tests/unit/hw_drivers`` checks that the
+    signatures match nidaqmx's.
+    """
+
+    def __init__(self, fake: FakeDaqmx) -> None:
+        self._fake = fake
+        self.verify_array_shape = True
+
+    def read_one_sample(self, data: np.ndarray, timeout: float = 10) -> None:
+        self._fake._read(data)
+
+
+class TimedWriter:
+    """The hardware-timed DO stream writer of the timed fake (see TimedReader)."""
+
+    def __init__(self, fake: FakeDaqmx, index: int) -> None:
+        self._fake = fake
+        self._index = index
+        self.verify_array_shape = True
+
+    def write_one_sample_one_line(self, data: np.ndarray, timeout: float = 10) -> None:
+        self._fake._write(self._index, data)
+
+
+class TimedWatchdog:
+    """The watchdog task of the timed fake, driven by its WatchdogTimer (see TimedReader)."""
+
+    def __init__(self, fake: FakeDaqmx, timer: WatchdogTimer) -> None:
+        self._fake = fake
+        self.timer = timer
+        self.expiration_states: list[Any] = []
+
+    @property
+    def expired(self) -> bool:
+        return self.timer.expired
+
+    def cfg_watchdog_do_expir_states(self, expiration_states: list[Any]) -> None:
+        self.expiration_states = list(expiration_states)
+
+    def _act(self, action: str, then: Callable[[], None]) -> None:
+        self._fake._log(("watchdog", action))
+        self._fake._maybe_fail(f"watchdog.{action}")
+        then()
+
+    def start(self) -> None:
+        self._act("start", self.timer.start)
+
+    def stop(self) -> None:
+        self._act("stop", self.timer.stop)
+
+    def close(self) -> None:
+        self._act("close", self.timer.close)
+
+    def reset_timer(self) -> None:
+        self._act("reset_timer", self.timer.reset_timer)
+
+    def clear_expiration(self) -> None:
+        self._act("clear_expiration", self.timer.clear_expiration)
+
+
 @contextmanager
 def installed(fake: FakeDaqmx) -> Iterator[FakeDaqmx]:
     """``fake`` in place of nidaqmx for the duration of the block (outside pytest fixtures)."""
@@ -447,4 +519,14 @@ def installed(fake: FakeDaqmx) -> Iterator[FakeDaqmx]:
         yield fake
 
 
-__all__ = ["AI_CLOCK", "FakeDaqmx", "ManualClock", "SampleClock", "WatchdogTimer", "installed"]
+__all__ = [
+    "AI_CLOCK",
+    "FakeDaqmx",
+    "ManualClock",
+    "SampleClock",
+    "TimedReader",
+    "TimedWatchdog",
+    "TimedWriter",
+    "WatchdogTimer",
+    "installed",
+]

@@ -42,6 +42,8 @@ def client(loop: LoopProcess) -> Iterator[ProtocolClient]:
             c.ack(c.result(eval_id)["result_id"])
         yield c
         c.request("abort")
+        for result_id in c.request("status")["unacked"]:
+            c.ack(result_id)
         c.request("bye")
 
 
@@ -287,3 +289,37 @@ def test___lease___another_client_is_refused_until_bye(loop: LoopProcess, client
         assert taken["type"] == "welcome"
         assert other.request("bye")["type"] == "ok"
     assert client.hello(CLIENT_ID)["type"] == "welcome"
+
+
+EXACTLY_ONCE = pytest.mark.xfail(
+    reason="passes once the loop implements the exactly-once messages (issue 11, with loop v2)", strict=False
+)
+
+
+@EXACTLY_ONCE
+def test___result_not_acked___forget_drops_it_from_the_spool(client: ProtocolClient) -> None:
+    _baseline(client, "pc-base-forget")
+    assert client.evaluate("pc-forget", law=PERIODIC)["type"] == "accepted"
+    kept = client.result("pc-forget")
+    status = client.request("status")
+    assert kept["result_id"] in status["unacked"]
+    assert status["unacked_eval_ids"][status["unacked"].index(kept["result_id"])] == "pc-forget"
+    reply = client.request("forget", eval_ids=["pc-forget", "pc-never-ran"])
+    assert reply["type"] == "ok" and reply["forgotten"] == ["pc-forget"]
+    assert kept["result_id"] not in client.request("status")["unacked"]
+
+
+@EXACTLY_ONCE
+def test___eval_id_resent_while_its_result_is_spooled___spooled_result_again_not_a_new_run(
+    client: ProtocolClient,
+) -> None:
+    _baseline(client, "pc-base-spooled")
+    assert client.evaluate("pc-spooled", law=PERIODIC)["type"] == "accepted"
+    first = client.result("pc-spooled")
+    again = client.evaluate("pc-spooled", law=PERIODIC)
+    assert again["type"] == "accepted" and again["spooled"] is True
+    resent = client.result("pc-spooled")
+    assert resent["result_id"] == first["result_id"]
+    assert client.ack(first["result_id"])["type"] == "ok"
+    after_ack = client.evaluate("pc-spooled", law=PERIODIC)
+    assert (after_ack["type"], after_ack["code"]) == ("rejected", "already_delivered")
