@@ -2,17 +2,30 @@
 
 from __future__ import annotations
 
+import inspect
 import time
 from collections.abc import Iterator
+from typing import Any
 
 import numpy as np
 import pytest
 from nidaqmx.error_codes import DAQmxErrors, DAQmxWarnings
+from nidaqmx.stream_readers import AnalogMultiChannelReader
+from nidaqmx.stream_writers import DigitalMultiChannelWriter
+from nidaqmx.system import WatchdogTask
 
 from hw_drivers.base import DaqWriteError
 from hw_drivers.nidaqmx_daq import NidaqmxDaq
 from protocol.rig import RigConfig
-from tests.fakes.daqmx_clock import FakeDaqmx, ManualClock, SampleClock, WatchdogTimer
+from tests.fakes.daqmx_clock import (
+    FakeDaqmx,
+    ManualClock,
+    SampleClock,
+    TimedReader,
+    TimedWatchdog,
+    TimedWriter,
+    WatchdogTimer,
+)
 
 RIG = RigConfig.model_validate({})
 ON = np.ones(4, dtype=np.uint8)
@@ -199,3 +212,28 @@ def test___real_clock_kicks_every_tick___alive_unless_a_gap_exceeded_50_ms(
     if not daq.watchdog_expired:
         assert fake.lines == (True,) * 4
     daq.close()
+
+
+def _parameters(function: Any) -> list[tuple[str, Any, Any]]:
+    return [(p.name, p.kind, p.default) for p in inspect.signature(function).parameters.values()]
+
+
+@pytest.mark.parametrize(
+    ("light", "real", "method"),
+    [
+        (TimedReader, AnalogMultiChannelReader, "read_one_sample"),
+        (TimedWriter, DigitalMultiChannelWriter, "write_one_sample_one_line"),
+        *[
+            (TimedWatchdog, WatchdogTask, name)
+            for name in ("start", "stop", "close", "reset_timer", "clear_expiration")
+        ],
+        (TimedWatchdog, WatchdogTask, "cfg_watchdog_do_expir_states"),
+    ],
+)
+def test___timed_hot_path_objects___have_nidaqmx_signatures(light: type, real: type, method: str) -> None:
+    assert _parameters(getattr(light, method)) == _parameters(getattr(real, method))
+
+
+def test___timed_watchdog___expired_is_a_property_like_nidaqmx() -> None:
+    assert isinstance(WatchdogTask.__dict__["expired"], property)
+    assert isinstance(TimedWatchdog.__dict__["expired"], property)
