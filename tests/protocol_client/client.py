@@ -150,11 +150,7 @@ class ProtocolClient:
     def result(self, eval_id: str, timeout_s: float | None = None) -> Message:
         """The ``result`` of ``eval_id`` (raises if the loop drops the job: an unsolicited ``rejected``)."""
         message = self.wait_for(
-            lambda m: (
-                m.get("eval_id") == eval_id
-                and m.get("type") in ("result", "rejected")
-                and not (m.get("type") == "rejected" and m.get("id") is None)
-            ),
+            lambda m: m.get("eval_id") == eval_id and m.get("type") in ("result", "rejected"),
             timeout_s,
         )
         assert message["type"] == "result", f"the loop dropped {eval_id}: {message}"

@@ -6,6 +6,8 @@ with the same client_id (a hello from the holder's id takes it over) and gives i
 
 from __future__ import annotations
 
+import functools
+import random
 from collections.abc import Iterator
 from typing import Any
 
@@ -323,3 +325,56 @@ def test___eval_id_resent_while_its_result_is_spooled___spooled_result_again_not
     assert client.ack(first["result_id"])["type"] == "ok"
     after_ack = client.evaluate("pc-spooled", law=PERIODIC)
     assert (after_ack["type"], after_ack["code"]) == ("rejected", "already_delivered")
+
+
+def _random_value(rng: random.Random, depth: int = 0) -> Any:
+    kind = rng.randrange(9 if depth < 3 else 6)
+    if kind == 0:
+        return None
+    if kind == 1:
+        return rng.random() < 0.5
+    if kind == 2:
+        return rng.randint(-(2**63), 2**64 - 1)
+    if kind == 3:
+        return rng.choice([rng.uniform(-1e6, 1e6), float("nan"), float("inf"), -0.0])
+    if kind == 4:
+        return "".join(rng.choice("ab'_ 7é") for _ in range(rng.randrange(8)))
+    if kind == 5:
+        return rng.randbytes(rng.randrange(6))
+    if kind == 6:
+        return [_random_value(rng, depth + 1) for _ in range(rng.randrange(5))]
+    keys = ["v", "type", "id", "law", "eval_id", "instructions", "x"]
+    return {rng.choice(keys): _random_value(rng, depth + 1) for _ in range(rng.randrange(5))}
+
+
+def _error_for(sent_id: Any, message: dict[str, Any]) -> bool:
+    return message["type"] == "error" and message["id"] in (sent_id, None)
+
+
+def test___300_random_malformed_messages___each_gets_a_coded_error_and_the_loop_carries_on(
+    client: ProtocolClient,
+) -> None:
+    rng = random.Random(20261218)
+    codes = {
+        "bad_encoding",
+        "bad_envelope",
+        "unsupported_version",
+        "unknown_type",
+        "message_too_large",
+        "invalid_message",
+        "invalid_law",
+    }
+    for n in range(300):
+        message = {key: _random_value(rng) for key in rng.sample(["v", "type", "id", "law", "eval_id"], 3)}
+        if rng.random() < 0.7:
+            message["v"] = 1
+        if rng.random() < 0.7:
+            message["type"] = rng.choice(["evaluate", "baseline", "hello", "status", "ack", "abort"])
+        message["id"] = f"fuzz-{n}" if rng.random() < 0.8 else message.get("id")
+        message[f"unknown_{n}"] = _random_value(rng)
+        frame = msgpack.packb(message, use_bin_type=True)
+        client.send_bytes(frame)
+        reply = client.wait_for(functools.partial(_error_for, message["id"]))
+        assert reply["code"] in codes, (message, reply)
+        assert reply["message"]
+    assert client.request("status")["type"] == "status"
