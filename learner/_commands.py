@@ -11,6 +11,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from learner.dashboard import command as dashboard_command
 from learner.errors import ConfigError, LearnerError, StoreError
 
 
@@ -91,6 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
         "sweep", help="the periodic-forcing reference (SIPF) on the simulated plant (lgpc sweep --help)",
         add_help=False,
     )
+    dashboard_command.add_parser(sub)
     sub.add_parser("loop", help="the 2 kHz loop process (see lgpc loop --help)", add_help=False)
     sub.add_parser("valves-off", help="drive every valve line OFF through the DAQ", add_help=False)
     return parser
@@ -140,6 +142,7 @@ def run(argv: Sequence[str]) -> int:
         "export": _export,
         "report": _report,
         "status": _status,
+        "dashboard": dashboard_command.run,
     }
     try:
         return int(handlers[args.command](args, list(argv)))

@@ -1,0 +1,1 @@
+"""``lgpc dashboard``: a live web page of a campaign store and its loops (docs/dashboard.md)."""
