@@ -137,6 +137,15 @@ class CampaignReader:
             return None
         return self.result(int(rows[0]["idx"]))
 
+    def latest_with_trace_file(self, source: str) -> dict[str, Any] | None:
+        """The latest evaluation from loop ``source`` whose result names a trace file, or None."""
+        rows = self._rows(
+            "SELECT idx FROM evaluations WHERE source = ?"
+            " AND json_extract(result_json, '$.trace_ref') IS NOT NULL ORDER BY idx DESC LIMIT 1",
+            (source,),
+        )
+        return self.result(int(rows[0]["idx"])) if rows else None
+
     def trace_row(self, idx: int) -> sqlite3.Row | None:
         """The fullest stored trace of an evaluation (``full`` before ``short``), or None."""
         rows = self._rows(

@@ -164,11 +164,11 @@ def evaluation_detail(reader: CampaignReader, idx: int) -> dict[str, Any] | None
 
 
 def lateness_histogram(reader: CampaignReader, endpoint: str) -> dict[str, Any] | None:
-    """Counts of tick lateness over the last window of ``endpoint``'s latest traced evaluation, or None.
+    """Counts of tick lateness over the window of ``endpoint``'s latest evaluation with a trace file, or None.
 
     Per-tick lateness is only in the loop's HDF5 trace file, so this needs the file on this machine.
     """
-    latest = reader.latest_result("law", source=endpoint)
+    latest = reader.latest_with_trace_file(endpoint)
     if latest is None:
         return None
     trace_ref = latest["result"].get("trace_ref")

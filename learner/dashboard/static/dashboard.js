@@ -181,8 +181,9 @@ function drawLoops() {
       Plotly.react(card.lateness, [{ x: h.labels_us, y: h.counts, type: "bar", marker: { color: "#2563eb" } }],
         layout({ xaxis: { title: { text: "tick lateness (us)" }, type: "category" }, yaxis: { title: { text: "ticks" }, type: "log" } }),
         PLOT_CONFIG);
-      card.latenessNote.textContent = `last window (evaluation ${h.idx}, ${h.ticks} ticks, ${h.clock} clock, max ${fmt(h.max_us, 1)} us), from the loop's trace file`;
+      card.latenessNote.textContent = `lateness histogram of the last traced window (evaluation ${h.idx}, ${h.ticks} ticks, ${h.clock} clock, max ${fmt(h.max_us, 1)} us), from the loop's trace file`;
     } else {
+      Plotly.purge(card.lateness);
       card.latenessNote.textContent = "no per-tick lateness: the last window's trace file is not on this machine; percentiles above";
     }
   });
