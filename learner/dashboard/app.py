@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import uvicorn
 from starlette.applications import Starlette
 from starlette.middleware import Middleware
 from starlette.requests import Request
@@ -33,6 +34,8 @@ STATIC = Path(__file__).parent / "static"
 TOKEN_HEADER = "x-lgpc-token"
 TOKEN_COOKIE = "lgpc_token"
 KEEPALIVE_S = 10.0
+WAKE_S = 0.5
+"""A quiet event stream wakes this often to notice a shutdown (so streams end before the server stops)."""
 
 
 def plotly_js() -> Path:
@@ -77,6 +80,18 @@ class TokenGate:
         await self.app(scope, receive, send)
 
 
+class DashboardServer(uvicorn.Server):
+    """uvicorn's server that first ends the dashboard's event streams when told to stop."""
+
+    def __init__(self, config: uvicorn.Config, hub: Hub) -> None:
+        super().__init__(config)
+        self.hub = hub
+
+    def handle_exit(self, sig: int, frame: Any) -> None:
+        self.hub.closing = True
+        super().handle_exit(sig, frame)
+
+
 def build_app(hub: Hub, access: Access) -> Starlette:
     """The app serving ``hub``'s state; its lifespan runs the poller and the loop watchers."""
 
@@ -114,14 +129,19 @@ def build_app(hub: Hub, access: Access) -> Starlette:
         async def stream() -> AsyncIterator[str]:
             cursor = Cursor()
             yield f"retry: 1000\nevent: hello\ndata: {json.dumps({'control': access.allow_control})}\n\n"
-            while True:
+            quiet_s = 0.0
+            while not hub.closing:
                 changed = hub.changed_event()
                 for name, data in hub.delta(cursor):
                     yield f"event: {name}\ndata: {json.dumps(clean(data), allow_nan=False)}\n\n"
+                    quiet_s = 0.0
                 try:
-                    await asyncio.wait_for(changed.wait(), KEEPALIVE_S)
+                    await asyncio.wait_for(changed.wait(), WAKE_S)
                 except TimeoutError:
-                    yield ": keepalive\n\n"
+                    quiet_s += WAKE_S
+                    if quiet_s >= KEEPALIVE_S:
+                        quiet_s = 0.0
+                        yield ": keepalive\n\n"
 
         return StreamingResponse(
             stream(),

@@ -123,13 +123,14 @@ def _serve(
 ) -> int:
     import uvicorn
 
-    from learner.dashboard.app import Access, build_app
+    from learner.dashboard.app import Access, DashboardServer, build_app
     from learner.dashboard.hub import Hub
 
+    hub = Hub(reader, watchers)
     access = Access(
         token=token, reads_need_token=not is_loopback(args.host), allow_control=args.allow_control
     )
-    app = build_app(Hub(reader, watchers), access)
+    app = build_app(hub, access)
     host, port = sock.getsockname()[:2]
     shown = f"[{host}]" if ":" in host else host
     url = f"http://{shown}:{port}/" + (f"?token={token}" if token else "")
@@ -141,7 +142,7 @@ def _serve(
         app, log_level="warning", access_log=False, timeout_graceful_shutdown=1, lifespan="on"
     )
     try:
-        uvicorn.Server(config).run(sockets=[sock])
+        DashboardServer(config, hub).run(sockets=[sock])
     except KeyboardInterrupt:
         pass
     finally:

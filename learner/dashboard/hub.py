@@ -54,6 +54,8 @@ class Hub:
         self.versions = {"campaign": 0, "current": 0, "loops": 0}
         self._watcher_versions = [-1] * len(watchers)
         self._changed: asyncio.Event | None = None
+        self.closing = False
+        """Set when the server stops: every event stream then ends."""
 
     def refresh_store(self) -> bool:
         """Read what the store committed since the last call; True if anything changed."""

@@ -66,7 +66,7 @@ function drawJ() {
     xaxis: { title: { text: "evaluation" } }, yaxis: { title: { text: "J" } },
     legend: { orientation: "h", y: 1.12 }, margin: { l: 55, r: 15, t: 30, b: 40 },
   }), PLOT_CONFIG);
-  drawn.then(() => {
+  return drawn.then(() => {
     const now = Date.now();
     for (const e of laws) if (!(e.idx in window.lgpc.drawnAt)) window.lgpc.drawnAt[e.idx] = now;
     window.lgpc.points = laws.length;
@@ -148,15 +148,15 @@ function loopCard(k, endpoint) {
   return loopCards[k];
 }
 
-function drawLoops() {
-  state.loops.forEach((view, k) => {
+async function drawLoops() {
+  for (const [k, view] of state.loops.entries()) {
     const card = loopCard(k, view.endpoint);
     const s = view.status;
     if (!view.answering) {
       card.badge.textContent = view.answering === null ? "waiting" : "not answering";
       card.badge.className = "badge warn";
       card.fault.textContent = view.error || "";
-      return;
+      continue;
     }
     card.badge.textContent = s.state;
     card.badge.className = `badge ${s.state === "FAULT" ? "fault" : s.state === "IDLE" ? "off" : "on"}`;
@@ -177,16 +177,18 @@ function drawLoops() {
       return tr;
     }));
     const h = view.lateness;
-    if (h) {
-      Plotly.react(card.lateness, [{ x: h.labels_us, y: h.counts, type: "bar", marker: { color: "#2563eb" } }],
+    if (h && card.latenessIdx !== h.idx) {
+      card.latenessIdx = h.idx;
+      await Plotly.react(card.lateness, [{ x: h.labels_us, y: h.counts, type: "bar", marker: { color: "#2563eb" } }],
         layout({ xaxis: { title: { text: "tick lateness (us)" }, type: "category" }, yaxis: { title: { text: "ticks" }, type: "log" } }),
         PLOT_CONFIG);
       card.latenessNote.textContent = `lateness histogram of the last traced window (evaluation ${h.idx}, ${h.ticks} ticks, ${h.clock} clock, max ${fmt(h.max_us, 1)} us), from the loop's trace file`;
-    } else {
+    } else if (!h) {
+      card.latenessIdx = null;
       Plotly.purge(card.lateness);
       card.latenessNote.textContent = "no per-tick lateness: the last window's trace file is not on this machine; percentiles above";
     }
-  });
+  }
   window.lgpc.loopsSeen = state.loops.filter((v) => v.answering).length;
 }
 
@@ -205,12 +207,13 @@ async function control(k, action, message) {
 
 function drawCurrent() {
   const c = state.current;
-  if (!c) return;
+  if (!c) return Promise.resolve();
+  const drawn = [];
   document.getElementById("current-note").textContent =
     `evaluation ${c.idx} (generation ${c.generation}, ${c.purpose}), J ${fmt(c.j)}${c.valid ? "" : " (invalid)"}: ` +
     "the latest finished one; the loop reports no live per-tap Cp of a running evaluation";
   const taps = c.taps;
-  Plotly.react("taps-plot", [{
+  drawn.push(Plotly.react("taps-plot", [{
     x: taps.map((t) => t.y), y: taps.map((t) => t.z), text: taps.map((t) => t.name),
     mode: "markers+text", type: "scatter", textposition: "middle center", textfont: { size: 9, color: "#fff" },
     marker: { symbol: "square", size: 26, color: c.mean_cp_per_tap, colorscale: "RdBu", reversescale: true,
@@ -220,20 +223,20 @@ function drawCurrent() {
     xaxis: { title: { text: "y/W (+ left)" }, range: [0.6, -0.6], zeroline: false },
     yaxis: { title: { text: "z/H" }, range: [-0.05, 1.05], zeroline: false },
     shapes: [{ type: "rect", x0: -0.5, x1: 0.5, y0: 0, y1: 1, line: { color: "#6b7280" } }],
-  }), PLOT_CONFIG);
-  Plotly.react("duty-plot", [{ x: c.lines, y: c.duty_cycle, type: "bar", marker: { color: "#16a34a" },
+  }), PLOT_CONFIG));
+  drawn.push(Plotly.react("duty-plot", [{ x: c.lines, y: c.duty_cycle, type: "bar", marker: { color: "#16a34a" },
     text: c.switch_count.map((n) => `${n} switches`), hovertemplate: "%{x}: duty %{y:.3f}, %{text}<extra></extra>" }],
-  layout({ yaxis: { title: { text: "duty cycle" }, range: [0, 1] } }), PLOT_CONFIG);
+  layout({ yaxis: { title: { text: "duty cycle" }, range: [0, 1] } }), PLOT_CONFIG));
   const cmd = c.commands;
   document.getElementById("commands-note").textContent = cmd ? "" : "no valve commands stored (traces.short_s = 0)";
   if (cmd) {
-    Plotly.react("commands-plot", cmd.lines.map((values, e) => ({
+    drawn.push(Plotly.react("commands-plot", cmd.lines.map((values, e) => ({
       x: cmd.t_ms, y: values.map((v) => 3 - e + 0.8 * v), name: c.lines[e], mode: "lines", type: "scatter",
       line: { shape: "hv", width: 1.5 },
     })), layout({
       xaxis: { title: { text: `valve commands (ms into the stored trace of ${cmd.source})` } },
       yaxis: { tickvals: [3.4, 2.4, 1.4, 0.4], ticktext: c.lines, range: [-0.2, 4] }, showlegend: false,
-    }), PLOT_CONFIG);
+    }), PLOT_CONFIG));
   } else {
     Plotly.purge("commands-plot");
   }
@@ -241,6 +244,7 @@ function drawCurrent() {
   if (c.c_mu !== null && c.c_mu !== undefined) energetics.push(`C_mu ${c.c_mu.toExponential(3)}`);
   if (c.p0_bar !== null && c.p0_bar !== undefined) energetics.push(`reservoir pressure ${fmt(c.p0_bar, 3)} bar`);
   document.getElementById("energetics").textContent = energetics.length ? energetics.join(" · ") : "C_mu not reported by this rig";
+  return Promise.all(drawn);
 }
 
 // ----- one law's traces and spectra ----------------------------------------------------------
@@ -296,6 +300,32 @@ async function showDetail(path) {
   window.lgpc.detailShown = d.idx;
 }
 
+// ----- drawing: events only mark panels dirty; one pass at a time redraws them -----------------
+
+const DRAW = { j: drawJ, campaign: drawCampaign, current: drawCurrent, loops: drawLoops };
+const MIN_GAP_MS = 150;
+const dirty = new Set();
+let timer = null;
+let drawing = false;
+
+function mark(...names) {
+  for (const name of names) dirty.add(name);
+  if (timer === null && !drawing) timer = setTimeout(redraw, MIN_GAP_MS);
+}
+
+async function redraw() {
+  timer = null;
+  drawing = true;
+  const names = Object.keys(DRAW).filter((name) => dirty.has(name));
+  dirty.clear();
+  try {
+    for (const name of names) await DRAW[name]();
+  } finally {
+    drawing = false;
+    if (dirty.size) timer = setTimeout(redraw, MIN_GAP_MS);
+  }
+}
+
 // ----- the event stream -----------------------------------------------------------------------
 
 function connect() {
@@ -310,20 +340,19 @@ function connect() {
   events.addEventListener("evaluations", (e) => {
     state.evaluations.push(...JSON.parse(e.data));
     window.lgpc.events += 1;
-    drawJ();
+    mark("j");
   });
   events.addEventListener("campaign", (e) => {
     state.campaign = JSON.parse(e.data);
-    drawCampaign();
-    drawJ();
+    mark("campaign", "j");
   });
   events.addEventListener("current", (e) => {
     state.current = JSON.parse(e.data);
-    drawCurrent();
+    mark("current");
   });
   events.addEventListener("loops", (e) => {
     state.loops = JSON.parse(e.data);
-    drawLoops();
+    mark("loops");
   });
   events.onerror = () => {
     badge.textContent = "reconnecting";
