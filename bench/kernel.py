@@ -1,5 +1,6 @@
 """Kernel benchmark: ns per tick (block inside numba, and one call per tick from Python),
-law compile time, decode + validate + compile of an evaluate message, allocations per tick.
+law compile time, decode + validate + compile of an evaluate message, allocations per tick,
+and the cost of the window-exact moving sums against the old running sums (same run).
 Run: python bench/kernel.py"""
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from typing import Any
 import numba
 import numpy as np
 
+from bench._kernel_before import run_block_before
 from bench._laws import law_a, law_b, law_c
 from protocol import codec
 from protocol.law import LawSpec
@@ -48,6 +50,25 @@ def block_ns_per_tick(spec: LawSpec, volts: np.ndarray) -> float:
         run_block(law.law_i, law.law_f, state.f, state.i, volts, 0, True, u)
         best = min(best, (time.perf_counter_ns() - t0) / volts.shape[0])
     return float(best)
+
+
+def cost_vs_before(spec: LawSpec, volts: np.ndarray, rounds: int = 60) -> tuple[float, float]:
+    """Best ns per tick of run_block and of the old-moving-sum block, interleaved round by round.
+
+    Short blocks (20 000 ticks) many times: on a shared machine the best of many short runs is
+    the least disturbed figure for both.
+    """
+    volts = volts[:20_000]
+    law = compile_law(spec)
+    u = np.zeros((volts.shape[0], 4), dtype=np.uint8)
+    best = {run_block: np.inf, run_block_before: np.inf}
+    for _ in range(rounds):
+        for runner in best:
+            state = new_state()
+            t0 = time.perf_counter_ns()
+            runner(law.law_i, law.law_f, state.f, state.i, volts, 0, True, u)
+            best[runner] = min(best[runner], (time.perf_counter_ns() - t0) / volts.shape[0])
+    return float(best[run_block]), float(best[run_block_before])
 
 
 def call_ns_per_tick(spec: LawSpec, volts: np.ndarray) -> float:
@@ -139,7 +160,11 @@ def main() -> None:
     figures = {}
     for name, spec in laws.items():
         figures[name] = (block_ns_per_tick(spec, volts), call_ns_per_tick(spec, volts), compile_us(spec))
-    bare = block_ns_per_tick(LawSpec(instructions=[], inputs=["s'1"]), volts)
+    empty = LawSpec(instructions=[], inputs=["s'1"])
+    bare = block_ns_per_tick(empty, volts)
+    cost_vs_before(empty, volts[:1000], rounds=1)
+    now_a, before_a = cost_vs_before(laws["a"], volts)
+    now_empty, before_empty = cost_vs_before(empty, volts)
     print(f"law_a_effective_instructions: {len(laws['a'].effective_rows())}")
     print(f"kernel_block_ns_per_tick: {figures['a'][0]:.0f}")
     print(f"kernel_call_ns_per_tick: {figures['a'][1]:.0f}")
@@ -154,6 +179,10 @@ def main() -> None:
     print(f"kernel_block_ns_per_tick_4_outputs: {figures['c'][0]:.0f}")
     print(f"kernel_call_ns_per_tick_4_outputs: {figures['c'][1]:.0f}")
     print(f"law_compile_us_4_outputs: {figures['c'][2]:.1f}")
+    print(f"kernel_block_ns_per_tick_window_exact_sums: {now_a:.0f}")
+    print(f"kernel_block_ns_per_tick_running_sums_before: {before_a:.0f}")
+    print(f"tick_cost_ratio_vs_before: {now_a / before_a:.3f}")
+    print(f"tick_cost_ratio_vs_before_empty_law: {now_empty / before_empty:.3f}")
 
 
 if __name__ == "__main__":

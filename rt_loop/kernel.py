@@ -101,16 +101,38 @@ def lines(state: KernelState) -> list[int]:
 
 
 @kernel_jit_inline
+def _rebuild_suffix(sf: NDArray[np.float64], ring: int, pos: int) -> None:
+    """At ring slot p, the sum of the block's samples from p to the block's newest (slot pos - 1).
+
+    Summed from the newest sample back, from the ring alone: no earlier sample leaves a trace.
+    """
+    acc = 0.0
+    for m in range(pos - 1, -1, -1):
+        acc += sf[ring + 2 * m]
+        sf[ring + 2 * m + 1] = acc
+    for m in range(_MA - 1, pos, -1):
+        acc += sf[ring + 2 * m]
+        sf[ring + 2 * m + 1] = acc
+
+
+@kernel_jit_inline
 def _update_signals(
     sf: NDArray[np.float64], si: NDArray[np.int64], volts: NDArray[np.float64]
 ) -> tuple[float, bool, bool]:
-    """Calibrate, update moving averages and fluctuation rings; return (sum Cp, nonfinite, saturated)."""
+    """Calibrate, update moving averages and fluctuation rings; return (sum Cp, nonfinite, saturated).
+
+    The window sum of channel c is (suffix sum of the part of the previous block still in the
+    window) + (prefix sum of the current block): both are sums over window samples only, so a
+    sample that has left the window (huge, NaN or Inf) leaves no trace and a window of zeros
+    sums to exactly 0. Channel c starts a block at ring position c * MA // NS.
+    """
     pos = si[L.I_POS]
     count = si[L.I_COUNT]
     if count < _MA:
         count += 1
         si[L.I_COUNT] = count
     inverse = 1.0 / count
+    after = pos + 1 if pos + 1 < _MA else 0
     cp_sum = 0.0
     nonfinite = False
     saturated = False
@@ -121,15 +143,17 @@ def _update_signals(
         cp = sf[L.F_SCALE + c] * v + sf[L.F_BIAS + c]
         if not np.isfinite(cp):
             nonfinite = True
-        ring = L.F_MA_RING + c * _MA
-        running = sf[L.F_MSUM + c] + cp - sf[ring + pos]
-        sf[ring + pos] = cp
-        if not np.isfinite(running):
-            running = 0.0
-            for m in range(_MA):
-                running += sf[ring + m]
-        sf[L.F_MSUM + c] = running
-        mean = running * inverse
+        ring = L.F_MA_RING + 2 * _MA * c
+        phase = (c * _MA) // _NS
+        if pos == phase:
+            _rebuild_suffix(sf, ring, pos)
+            prefix = cp
+        else:
+            prefix = sf[L.F_PREFIX + c] + cp
+        older = 0.0 if after == phase else sf[ring + 2 * after + 1]
+        sf[L.F_PREFIX + c] = prefix
+        sf[ring + 2 * pos] = cp
+        mean = (older + prefix) * inverse
         fluct = cp - mean
         sf[L.F_CP + c] = cp
         sf[L.F_MEAN + c] = mean
@@ -138,7 +162,7 @@ def _update_signals(
         sf[fring + pos] = fluct
         sf[fring + pos + _MA] = fluct
         cp_sum += cp
-    si[L.I_POS] = pos + 1 if pos + 1 < _MA else 0
+    si[L.I_POS] = after
     return cp_sum, nonfinite, saturated
 
 

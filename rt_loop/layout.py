@@ -29,12 +29,15 @@ L_BINDINGS = 6
 L_PAIRS = 7
 L_HEADER = 8
 
-# Flat float64 state.
+# Flat float64 state. F_MA_RING holds per sensor MA (sample, suffix) pairs: the last MA Cp values
+# and, per slot, the sum of its block from that slot to the block's end (rebuilt from the ring
+# when sensor c starts a block, at ring position c * MA // NS: at most one sensor per tick);
+# F_PREFIX + c is the sum of the current block so far. Window sum = suffix + prefix.
 F_CP = 0
 F_MEAN = F_CP + NS
 F_FLUCT = F_MEAN + NS
-F_MSUM = F_FLUCT + NS
-F_SCALE = F_MSUM + NS
+F_PREFIX = F_FLUCT + NS
+F_SCALE = F_PREFIX + NS
 F_BIAS = F_SCALE + NS
 F_VMIN = F_BIAS + NS
 F_VMAX = F_VMIN + NS
@@ -43,7 +46,7 @@ F_ACC_TAP = F_ACC_MEAN + 1
 F_MORLET_OUT = F_ACC_TAP + NS
 F_REGS = F_MORLET_OUT + MAX_MORLET_PAIRS
 F_MA_RING = F_REGS + MAX_REGISTERS
-F_FLUCT_RING = F_MA_RING + NS * MA
+F_FLUCT_RING = F_MA_RING + NS * 2 * MA
 F_SIZE = F_FLUCT_RING + NS * 2 * MA
 
 # Flat int64 state.

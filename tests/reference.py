@@ -8,12 +8,19 @@ change is allowed at once. The kernel starts an evaluation from the same state.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
-from protocol.constants import GUARD_MIN_TICKS, HARMONIC_FREQUENCIES_HZ, N_VALVE_LINES, SAMPLE_RATE_HZ
+from protocol.constants import (
+    GUARD_MIN_TICKS,
+    HARMONIC_FREQUENCIES_HZ,
+    MOVING_AVERAGE_SAMPLES,
+    N_VALVE_LINES,
+    SAMPLE_RATE_HZ,
+)
 from protocol.inputs import InputKind, parse_input
 from protocol.law import LawSpec
 
@@ -131,3 +138,60 @@ def ref_harmonic_inputs(names: list[str], n_ticks: int, first_index: int = 0) ->
         period = round(SAMPLE_RATE_HZ / HARMONIC_FREQUENCIES_HZ[binding.index])
         columns.append(np.sin(2.0 * np.pi * (k % period) / period))
     return np.stack(columns, axis=1) if columns else np.zeros((n_ticks, 0))
+
+
+UNIT_ROUNDOFF = 2.0**-53
+MEAN_TOLERANCE_UNITS = 256
+"""|sbar - exact| <= MEAN_TOLERANCE_UNITS * u * mean |Cp| over the window (docs/kernel.md)."""
+
+
+def _exact_sum(values: FloatArray) -> float:
+    """Correctly rounded sum of finite values; IEEE semantics (NaN, +-inf) otherwise."""
+    if np.isfinite(values).all():
+        return math.fsum(values.tolist())
+    with np.errstate(all="ignore"):
+        return float(np.sum(values))
+
+
+@dataclass
+class RefWindows:
+    """Per tick and sensor: the exact moving mean, the fluctuation, and the mean's error bound."""
+
+    means: FloatArray
+    fluctuations: FloatArray
+    mean_tolerance: FloatArray
+
+
+def ref_windows(cp: npt.ArrayLike, window: int = MOVING_AVERAGE_SAMPLES) -> RefWindows:
+    """Moving means over the last ``window`` samples (the current one included; fewer at the start).
+
+    ``cp`` is n_ticks x n_sensors, the whole stream since a fresh kernel state (evaluations
+    included: the kernel's windows carry across them). Sums are exact (math.fsum).
+    """
+    x = np.asarray(cp, dtype=np.float64)
+    n_ticks, n_sensors = x.shape
+    means = np.empty_like(x)
+    tolerance = np.empty_like(x)
+    for k in range(n_ticks):
+        rows = x[max(0, k - window + 1) : k + 1]
+        count = len(rows)
+        for c in range(n_sensors):
+            means[k, c] = _exact_sum(rows[:, c]) / count
+            with np.errstate(all="ignore"):
+                tolerance[k, c] = MEAN_TOLERANCE_UNITS * UNIT_ROUNDOFF * float(np.mean(np.abs(rows[:, c])))
+    with np.errstate(all="ignore"):
+        fluctuations = x - means
+    return RefWindows(means, fluctuations, tolerance)
+
+
+def ref_morlet(fluctuation: npt.ArrayLike, psi: npt.ArrayLike) -> FloatArray:
+    """s_hat(n) = sum_m psi_m s'(n - 199 + m) per tick, s' taken as 0 before the first tick (exact sums)."""
+    s = np.asarray(fluctuation, dtype=np.float64)
+    weights = np.asarray(psi, dtype=np.float64)
+    taps = len(weights)
+    padded = np.concatenate([np.zeros(taps - 1), s])
+    out = np.empty(len(s))
+    for n in range(len(s)):
+        with np.errstate(all="ignore"):
+            out[n] = _exact_sum(weights * padded[n : n + taps])
+    return out
