@@ -76,7 +76,7 @@ def tick_before(
     _morlet(law_i, sf, si)
     _run_program(law_i, law_f, sf, k)
     _drive_lines(law_i, sf, si, in_window, u_out)
-    _accumulate(sf, si, cp_sum, nonfinite, saturated, in_window)
+    _accumulate(sf, si, volts, cp_sum, nonfinite, saturated, in_window)
     keep_alive(law_i, law_f, sf, si, volts, u_out)
 
 

@@ -165,6 +165,16 @@ class SimulatedDaq:
         """The lines the next sample will apply."""
         return self._latch
 
+    def set_q_pa(self, q_pa: float) -> None:
+        """Change the simulated flow's dynamic pressure from the next sample on (sensors and Pitot).
+
+        The conversion table is rewritten in place, so fused loops holding it see the change.
+        """
+        if not (np.isfinite(q_pa) and q_pa > 0):
+            raise ValueError(f"q_pa = {q_pa!r}; the simulated flow needs a positive dynamic pressure in Pa")
+        self._conversion[:] = conversion_table(self.rig, float(q_pa))
+        self.q_pa = float(q_pa)
+
     def fused_arguments(self) -> FusedArguments:
         """The live arrays ``simulated_read`` mutates (share them; do not copy)."""
         return FusedArguments(self._arrays, self._latch, self._cp, self._diag, self._conversion)

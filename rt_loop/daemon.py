@@ -122,6 +122,11 @@ class LoopDaemon(RequestHandlers):
         self.q_pa = rig.q.q_pa if rig.q.kind == "constant" and rig.q.q_pa is not None else 0.0
         self._pitot_volts: float | None = None
         self._calibrate(self.q_pa if self.q_pa > 0 else 1.0)
+        if rig.q.pitot is not None:  # the kernel averages q over each window (ARCHITECTURE.md)
+            pitot = rig.q.pitot
+            kernel.set_pitot(
+                self.kstate, len(rig.sensors), pitot.gain_pa_per_v, pitot.offset_v + pitot.wind_off_zero_v
+            )
         # state machine and jobs
         self.state = LoopState.IDLE
         self.phase: str | None = None
@@ -668,6 +673,8 @@ class LoopDaemon(RequestHandlers):
         stats = kernel.window_stats(self.kstate)
         if stats.window_ticks == 0:
             return
+        if stats.q_window_pa is not None:  # Pitot q averaged over the window; mean Cp already on it
+            job.q_pa = stats.q_window_pa
         self.all_windows_lateness.merge(self.win_lateness)
         self.all_windows_compute.merge(self.win_compute)
         self.all_windows_missed += job.window_missed
@@ -974,6 +981,7 @@ class LoopDaemon(RequestHandlers):
             np.asarray(bias),
             np.asarray([s.min_v for s in self.rig.sensors]),
             np.asarray([s.max_v for s in self.rig.sensors]),
+            q_pa=q_pa,
         )
 
 

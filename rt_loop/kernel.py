@@ -47,6 +47,9 @@ class WindowStats:
     guard_deferrals: int
     nonfinite_ticks: int
     saturated_ticks: int
+    q_window_pa: float | None = None
+    """q from the Pitot channel averaged over the window (None without a Pitot channel or
+    finite readings); when set, ``mean_cp`` and ``mean_cp_per_tap`` are divided by it."""
 
 
 def new_state() -> KernelState:
@@ -54,6 +57,7 @@ def new_state() -> KernelState:
     state = KernelState(f=np.zeros(L.F_SIZE, dtype=np.float64), i=np.zeros(L.I_SIZE, dtype=np.int64))
     set_calibration(state, np.ones(L.NS), np.zeros(L.NS))
     state.i[L.I_TICKS_IN_STATE : L.I_TICKS_IN_STATE + L.NL] = GUARD_MIN_TICKS
+    state.i[L.I_PITOT_CHANNEL] = -1
     return state
 
 
@@ -63,36 +67,69 @@ def set_calibration(
     bias: NDArray[np.float64] | list[float],
     min_v: NDArray[np.float64] | list[float] | None = None,
     max_v: NDArray[np.float64] | list[float] | None = None,
+    q_pa: float | None = None,
 ) -> None:
-    """Cp_i = scale_i * v_i + bias_i; a volt outside [min_v, max_v] counts as saturated."""
+    """Cp_i = scale_i * v_i + bias_i; a volt outside [min_v, max_v] counts as saturated.
+
+    ``q_pa``: the dynamic pressure this calibration divides by, so that ``window_stats`` can
+    put the window's mean Cp on the window's Pitot q (``set_pitot``).
+    """
     state.f[L.F_SCALE : L.F_SCALE + L.NS] = scale
     state.f[L.F_BIAS : L.F_BIAS + L.NS] = bias
     state.f[L.F_VMIN : L.F_VMIN + L.NS] = -np.inf if min_v is None else min_v
     state.f[L.F_VMAX : L.F_VMAX + L.NS] = np.inf if max_v is None else max_v
+    state.f[L.F_Q_CAL] = 0.0 if q_pa is None else q_pa
+
+
+def set_pitot(state: KernelState, channel: int, gain_pa_per_v: float, zero_v: float) -> None:
+    """Average volts[channel] over every window: q = gain * (mean volts - zero) (ARCHITECTURE.md)."""
+    if channel < L.NS:
+        raise ValueError(
+            f"Pitot channel {channel} is a sensor channel; give its index after the {L.NS} sensors"
+        )
+    state.i[L.I_PITOT_CHANNEL] = channel
+    state.f[L.F_PITOT_GAIN] = gain_pa_per_v
+    state.f[L.F_PITOT_ZERO] = zero_v
 
 
 def reset_accumulators(state: KernelState) -> None:
     """Zero the window statistics (not the signals, the moving averages nor the guard)."""
     state.f[L.F_ACC_MEAN : L.F_ACC_TAP + L.NS] = 0.0
+    state.f[L.F_ACC_PITOT] = 0.0
     state.i[L.I_WINDOW_TICKS : L.I_SATURATED + 1] = 0
+    state.i[L.I_PITOT_TICKS] = 0
 
 
 def window_stats(state: KernelState) -> WindowStats:
-    """Read the accumulators into plain Python numbers."""
+    """Read the accumulators into plain Python numbers (mean Cp on the window's q, see ``set_pitot``)."""
     f, i = state.f, state.i
     ticks = int(i[L.I_WINDOW_TICKS])
     denominator = max(ticks, 1)
+    q_window = _window_q(state)
+    rescale = 1.0 if q_window is None else float(f[L.F_Q_CAL]) / q_window
     return WindowStats(
         window_ticks=ticks,
-        mean_cp=float(f[L.F_ACC_MEAN]) / denominator,
-        mean_cp_per_tap=[float(v) / denominator for v in f[L.F_ACC_TAP : L.F_ACC_TAP + L.NS]],
+        mean_cp=rescale * float(f[L.F_ACC_MEAN]) / denominator,
+        mean_cp_per_tap=[rescale * float(v) / denominator for v in f[L.F_ACC_TAP : L.F_ACC_TAP + L.NS]],
         duty_cycle=[int(v) / denominator for v in i[L.I_ON_TICKS : L.I_ON_TICKS + L.NL]],
         switch_count=[int(v) for v in i[L.I_SWITCHES : L.I_SWITCHES + L.NL]],
         nan_holds=int(i[L.I_NAN_HOLDS]),
         guard_deferrals=int(i[L.I_DEFERRALS]),
         nonfinite_ticks=int(i[L.I_NONFINITE]),
         saturated_ticks=int(i[L.I_SATURATED]),
+        q_window_pa=q_window,
     )
+
+
+def _window_q(state: KernelState) -> float | None:
+    """gain * (mean Pitot volts over the window - zero), when it is a positive number and the
+    calibration's own q is known; None otherwise (the calibration's q then stands)."""
+    f, i = state.f, state.i
+    readings = int(i[L.I_PITOT_TICKS])
+    if i[L.I_PITOT_CHANNEL] < 0 or readings == 0 or not f[L.F_Q_CAL] > 0.0:
+        return None
+    q = float(f[L.F_PITOT_GAIN] * (f[L.F_ACC_PITOT] / readings - f[L.F_PITOT_ZERO]))
+    return q if np.isfinite(q) and q > 0.0 else None
 
 
 def lines(state: KernelState) -> list[int]:
@@ -283,18 +320,25 @@ def _drive_lines(
 def _accumulate(
     sf: NDArray[np.float64],
     si: NDArray[np.int64],
+    volts: NDArray[np.float64],
     cp_sum: float,
     nonfinite: bool,
     saturated: bool,
     in_window: bool,
 ) -> None:
-    """Count the tick and, in the window, add its Cp and sensor flags to the J statistics."""
+    """Count the tick and, in the window, add its Cp, sensor flags and Pitot volts to the J statistics."""
     si[L.I_TICKS] += 1
     if in_window:
         si[L.I_WINDOW_TICKS] += 1
         sf[L.F_ACC_MEAN] += cp_sum / _NS
         for c in range(_NS):
             sf[L.F_ACC_TAP + c] += sf[L.F_CP + c]
+        pitot = si[L.I_PITOT_CHANNEL]
+        if pitot >= 0:
+            v = volts[pitot]
+            if np.isfinite(v):
+                sf[L.F_ACC_PITOT] += v
+                si[L.I_PITOT_TICKS] += 1
         if nonfinite:
             si[L.I_NONFINITE] += 1
         if saturated:
@@ -317,7 +361,7 @@ def tick(
     _morlet(law_i, sf, si)
     _run_program(law_i, law_f, sf, k)
     _drive_lines(law_i, sf, si, in_window, u_out)
-    _accumulate(sf, si, cp_sum, nonfinite, saturated, in_window)
+    _accumulate(sf, si, volts, cp_sum, nonfinite, saturated, in_window)
     keep_alive(law_i, law_f, sf, si, volts, u_out)
 
 

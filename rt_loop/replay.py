@@ -41,7 +41,7 @@ def replay_tick(
     for e in range(_NL):
         sf[first_output + e] = float(commands[row, e])
     _drive_lines(law_i, sf, si, in_window, u_out)
-    _accumulate(sf, si, cp_sum, nonfinite, saturated, in_window)
+    _accumulate(sf, si, volts, cp_sum, nonfinite, saturated, in_window)
 
 
 def commands_from_bytes(data: bytes) -> NDArray[np.uint8]:
