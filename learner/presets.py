@@ -92,6 +92,7 @@ _PRESETS: dict[str, tuple[str, Any]] = {
             "seeding": {"expressions": [{"expression": BEST_SIMO}]},
         },
     ),
+    "MIMO-BISTABLE": ("MIMO-bistable", lambda: _mimo_bistable()),
     "MISO": (
         "MISO",
         lambda: {
@@ -103,6 +104,23 @@ _PRESETS: dict[str, tuple[str, Any]] = {
         },
     ),
 }
+
+
+def _mimo_bistable() -> dict[str, Any]:
+    from learner.lgp.edge_gates import GROUP_INPUTS, gated_seeds
+
+    return {
+        "description": (
+            "MIMO-bistable: four edges from h1..h9 and the tap-group differences dlr, dtb, dlr1s, "
+            "dtb1s, seeded with the best SIMFF law on every edge and with edge pairs gated by the "
+            "group differences (for a bistable wake; docs/campaign.md)"
+        ),
+        "laws": {"inputs": HARMONICS + list(GROUP_INPUTS), "n_outputs": 4},
+        "seeding": {
+            "expressions": [{"expression": BEST_SIMFF}]
+            + [{"expression": list(seed.expressions)} for seed in gated_seeds(BEST_SIMFF)]
+        },
+    }
 
 
 def preset_names() -> list[str]:

@@ -17,6 +17,18 @@ N_VALVE_LINES: int = 4
 MOVING_AVERAGE_SAMPLES: int = 200
 """tau = 0.1 s moving average, the current sample included."""
 
+LEFT_TAPS: tuple[int, ...] = (5, 6, 7, 8)
+"""1-based taps on the left half (y = +0.3) among the feedback candidates 1..12."""
+RIGHT_TAPS: tuple[int, ...] = (9, 10, 11, 12)
+"""1-based taps on the right half (y = -0.3)."""
+TOP_TAPS: tuple[int, ...] = (1, 2, 5, 6, 9, 10)
+"""1-based taps on the upper half (z = 0.90, 0.63) among 1..12."""
+BOTTOM_TAPS: tuple[int, ...] = (3, 4, 7, 8, 11, 12)
+"""1-based taps on the lower half (z = 0.37, 0.10)."""
+
+LONG_MOVING_AVERAGE_SAMPLES: int = 2000
+"""1 s moving average of the tap-group differences (inputs dlr1s, dtb1s), the current sample included."""
+
 MORLET_TAPS: int = 200
 MORLET_SIGMA_S: float = 0.010
 MORLET_CENTRE_FREQUENCIES_HZ: tuple[float, ...] = (100.0, 200.0, 250.0, 320.0, 400.0)

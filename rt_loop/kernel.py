@@ -23,6 +23,11 @@ _MORLET = morlet_kernels()
 _MA = L.MA
 _NS = L.NS
 _NL = L.NL
+_LMA = L.LMA
+_LEFT = L.LEFT
+_RIGHT = L.RIGHT
+_TOP = L.TOP
+_BOTTOM = L.BOTTOM
 _GUARD = GUARD_MIN_TICKS
 
 
@@ -138,18 +143,65 @@ def lines(state: KernelState) -> list[int]:
 
 
 @kernel_jit_inline
-def _rebuild_suffix(sf: NDArray[np.float64], ring: int, pos: int) -> None:
+def _rebuild_suffix(sf: NDArray[np.float64], ring: int, pos: int, window: int) -> None:
     """At ring slot p, the sum of the block's samples from p to the block's newest (slot pos - 1).
 
     Summed from the newest sample back, from the ring alone: no earlier sample leaves a trace.
+    The ring holds ``window`` (sample, suffix) pairs.
     """
     acc = 0.0
     for m in range(pos - 1, -1, -1):
         acc += sf[ring + 2 * m]
         sf[ring + 2 * m + 1] = acc
-    for m in range(_MA - 1, pos, -1):
+    for m in range(window - 1, pos, -1):
         acc += sf[ring + 2 * m]
         sf[ring + 2 * m + 1] = acc
+
+
+@kernel_jit_inline
+def _group_difference(sf: NDArray[np.float64], base: int, index: int) -> float:
+    """Mean of ``sf[base + tap]`` over the left (index 0) or top (1) taps minus the right or bottom."""
+    if index == 0:
+        plus = 0.0
+        minus = 0.0
+        for t in _LEFT:
+            plus += sf[base + t]
+        for t in _RIGHT:
+            minus += sf[base + t]
+        return plus / len(_LEFT) - minus / len(_RIGHT)
+    plus = 0.0
+    minus = 0.0
+    for t in _TOP:
+        plus += sf[base + t]
+    for t in _BOTTOM:
+        minus += sf[base + t]
+    return plus / len(_TOP) - minus / len(_BOTTOM)
+
+
+@kernel_jit_inline
+def _update_long_means(sf: NDArray[np.float64], si: NDArray[np.int64]) -> None:
+    """1 s window-exact means of the raw-Cp group differences (same suffix + prefix scheme, LMA samples)."""
+    pos = si[L.I_LONG_POS]
+    count = si[L.I_LONG_COUNT]
+    if count < _LMA:
+        count += 1
+        si[L.I_LONG_COUNT] = count
+    inverse = 1.0 / count
+    after = pos + 1 if pos + 1 < _LMA else 0
+    for g in range(L.N_GROUP_SIGNALS):
+        value = _group_difference(sf, L.F_CP, g)
+        ring = L.F_LONG_RING + 2 * _LMA * g
+        phase = (g * _LMA) // L.N_GROUP_SIGNALS
+        if pos == phase:
+            _rebuild_suffix(sf, ring, pos, _LMA)
+            prefix = value
+        else:
+            prefix = sf[L.F_LONG_PREFIX + g] + value
+        older = 0.0 if after == phase else sf[ring + 2 * after + 1]
+        sf[L.F_LONG_PREFIX + g] = prefix
+        sf[ring + 2 * pos] = value
+        sf[L.F_LONG_MEAN + g] = (older + prefix) * inverse
+    si[L.I_LONG_POS] = after
 
 
 @kernel_jit_inline
@@ -183,7 +235,7 @@ def _update_signals(
         ring = L.F_MA_RING + 2 * _MA * c
         phase = (c * _MA) // _NS
         if pos == phase:
-            _rebuild_suffix(sf, ring, pos)
+            _rebuild_suffix(sf, ring, pos, _MA)
             prefix = cp
         else:
             prefix = sf[L.F_PREFIX + c] + cp
@@ -200,6 +252,7 @@ def _update_signals(
         sf[fring + pos + _MA] = fluct
         cp_sum += cp
     si[L.I_POS] = after
+    _update_long_means(sf, si)
     return cp_sum, nonfinite, saturated
 
 
@@ -247,6 +300,8 @@ def _run_program(
             value = sf[L.F_MORLET_OUT + index]
         elif kind == L.KIND_HARMONIC:
             value = _HARMONIC_TABLE[index, k % _HARMONIC_PERIODS[index]]
+        elif kind == L.KIND_GROUP:
+            value = _group_difference(sf, L.F_MEAN, index) if index < 2 else sf[L.F_LONG_MEAN + index - 2]
         sf[regs + r] = value
     for o in range(n_outputs):
         sf[regs + n_inputs + o] = 0.0

@@ -2,11 +2,28 @@
 
 from __future__ import annotations
 
-from protocol.constants import MORLET_CENTRE_FREQUENCIES_HZ, MOVING_AVERAGE_SAMPLES, N_SENSORS, N_VALVE_LINES
+from protocol.constants import (
+    BOTTOM_TAPS,
+    LEFT_TAPS,
+    LONG_MOVING_AVERAGE_SAMPLES,
+    MORLET_CENTRE_FREQUENCIES_HZ,
+    MOVING_AVERAGE_SAMPLES,
+    N_SENSORS,
+    N_VALVE_LINES,
+    RIGHT_TAPS,
+    TOP_TAPS,
+)
 
 MA = MOVING_AVERAGE_SAMPLES
 NS = N_SENSORS
 NL = N_VALVE_LINES
+LMA = LONG_MOVING_AVERAGE_SAMPLES
+# 0-based taps of the group differences (protocol.inputs GROUP_NAMES): left - right, top - bottom.
+LEFT = tuple(t - 1 for t in LEFT_TAPS)
+RIGHT = tuple(t - 1 for t in RIGHT_TAPS)
+TOP = tuple(t - 1 for t in TOP_TAPS)
+BOTTOM = tuple(t - 1 for t in BOTTOM_TAPS)
+N_GROUP_SIGNALS = 2  # g_lr, g_tb: per-tick raw-Cp group differences, averaged over LMA samples
 MAX_REGISTERS = 1024
 MAX_MORLET_PAIRS = N_SENSORS * len(MORLET_CENTRE_FREQUENCIES_HZ)
 
@@ -17,6 +34,7 @@ KIND_MOVING_AVERAGE = 1
 KIND_RAW = 2
 KIND_MORLET = 3
 KIND_HARMONIC = 4
+KIND_GROUP = 5  # index 0 dlr, 1 dtb (0.1 s), 2 dlr1s, 3 dtb1s (1 s)
 
 # Packed law, int32: header then program rows, input bindings, Morlet (sensor, filter) pairs.
 L_N_INSTRUCTIONS = 0
@@ -47,11 +65,14 @@ F_ACC_PITOT = F_ACC_TAP + NS  # sum of the Pitot channel's finite volts over the
 F_PITOT_GAIN = F_ACC_PITOT + 1  # q = gain * (volts - zero)
 F_PITOT_ZERO = F_PITOT_GAIN + 1
 F_Q_CAL = F_PITOT_ZERO + 1  # the q the current Cp calibration divides by (0: not given)
-F_MORLET_OUT = F_Q_CAL + 1
+F_LONG_MEAN = F_Q_CAL + 1  # 1 s means of g_lr, g_tb (inputs dlr1s, dtb1s)
+F_LONG_PREFIX = F_LONG_MEAN + N_GROUP_SIGNALS
+F_MORLET_OUT = F_LONG_PREFIX + N_GROUP_SIGNALS
 F_REGS = F_MORLET_OUT + MAX_MORLET_PAIRS
 F_MA_RING = F_REGS + MAX_REGISTERS
 F_FLUCT_RING = F_MA_RING + NS * 2 * MA
-F_SIZE = F_FLUCT_RING + NS * 2 * MA
+F_LONG_RING = F_FLUCT_RING + NS * 2 * MA  # (sample, suffix) pairs of g_lr then g_tb, LMA each
+F_SIZE = F_LONG_RING + N_GROUP_SIGNALS * 2 * LMA
 
 # Flat int64 state.
 I_POS = 0
@@ -69,4 +90,6 @@ I_SATURATED = I_NONFINITE + 1
 I_TICKS = I_SATURATED + 1
 I_PITOT_TICKS = I_TICKS + 1  # window ticks with a finite Pitot reading
 I_PITOT_CHANNEL = I_PITOT_TICKS + 1  # index of the Pitot channel in the volts buffer, -1 if none
-I_SIZE = I_PITOT_CHANNEL + 1
+I_LONG_POS = I_PITOT_CHANNEL + 1  # ring position of the 1 s windows
+I_LONG_COUNT = I_LONG_POS + 1
+I_SIZE = I_LONG_COUNT + 1

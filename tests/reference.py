@@ -15,11 +15,16 @@ import numpy as np
 import numpy.typing as npt
 
 from protocol.constants import (
+    BOTTOM_TAPS,
     GUARD_MIN_TICKS,
     HARMONIC_FREQUENCIES_HZ,
+    LEFT_TAPS,
+    LONG_MOVING_AVERAGE_SAMPLES,
     MOVING_AVERAGE_SAMPLES,
     N_VALVE_LINES,
+    RIGHT_TAPS,
     SAMPLE_RATE_HZ,
+    TOP_TAPS,
 )
 from protocol.inputs import InputKind, parse_input
 from protocol.law import LawSpec
@@ -195,3 +200,30 @@ def ref_morlet(fluctuation: npt.ArrayLike, psi: npt.ArrayLike) -> FloatArray:
         with np.errstate(all="ignore"):
             out[n] = _exact_sum(weights * padded[n : n + taps])
     return out
+
+
+def ref_group_inputs(cp: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """Per tick: dlr, dtb, dlr1s, dtb1s (docs/laws.md) and an error bound of each (fresh-state stream).
+
+    dlr = mean of sbar over the left taps - over the right taps, dtb the same top - bottom;
+    dlr1s, dtb1s = the 1 s moving means of the per-tick raw-Cp group differences.
+    """
+    x = np.asarray(cp, dtype=np.float64)
+    windows = ref_windows(x)
+    groups = [(LEFT_TAPS, RIGHT_TAPS), (TOP_TAPS, BOTTOM_TAPS)]
+    values = np.empty((len(x), 4))
+    bounds = np.empty((len(x), 4))
+    for g, (plus, minus) in enumerate(groups):
+        a = [t - 1 for t in plus]
+        b = [t - 1 for t in minus]
+        with np.errstate(all="ignore"):
+            values[:, g] = windows.means[:, a].mean(axis=1) - windows.means[:, b].mean(axis=1)
+            magnitude = np.abs(windows.means[:, a + b]).max(axis=1)
+            bounds[:, g] = windows.mean_tolerance[:, a + b].max(axis=1) * 2 + 16 * UNIT_ROUNDOFF * magnitude
+            raw = x[:, a].mean(axis=1) - x[:, b].mean(axis=1)
+            raw_magnitude = np.abs(x[:, a + b]).max(axis=1)
+        long = ref_windows(raw[:, None], LONG_MOVING_AVERAGE_SAMPLES)
+        values[:, 2 + g] = long.means[:, 0]
+        spread = ref_windows(raw_magnitude[:, None], LONG_MOVING_AVERAGE_SAMPLES).means[:, 0]
+        bounds[:, 2 + g] = long.mean_tolerance[:, 0] * 2 + 16 * UNIT_ROUNDOFF * spread
+    return values, bounds

@@ -27,7 +27,7 @@ from learner.evaluators.base import Completed, EvaluationTask
 from learner.logs import get_logger
 from learner.traces import TraceBlob, encode_trace
 from protocol.constants import SAMPLE_RATE_HZ
-from protocol.inputs import InputKind, parse_input
+from protocol.inputs import parse_input
 from protocol.results import EvaluationResult
 
 RECONNECT_EVERY_S = 2.0
@@ -166,7 +166,7 @@ class LoopEvaluator:
         allowed = set(welcome.rig.feedback_sensors)
         for name in inputs:
             binding = parse_input(name)
-            if binding.kind is not InputKind.HARMONIC and binding.sensor + 1 not in allowed:
+            if not {sensor + 1 for sensor in binding.sensors} <= allowed:
                 raise EvaluatorError(
                     f"loop {loop.endpoint} lets laws read taps {sorted(allowed)}; "
                     f"the campaign's input {name} reads another one"
