@@ -23,6 +23,11 @@ _MORLET = morlet_kernels()
 _MA = L.MA
 _NS = L.NS
 _NL = L.NL
+_LMA = L.LMA
+_LEFT = L.LEFT
+_RIGHT = L.RIGHT
+_TOP = L.TOP
+_BOTTOM = L.BOTTOM
 _GUARD = GUARD_MIN_TICKS
 
 
@@ -47,6 +52,9 @@ class WindowStats:
     guard_deferrals: int
     nonfinite_ticks: int
     saturated_ticks: int
+    q_window_pa: float | None = None
+    """q from the Pitot channel averaged over the window (None without a Pitot channel or
+    finite readings); when set, ``mean_cp`` and ``mean_cp_per_tap`` are divided by it."""
 
 
 def new_state() -> KernelState:
@@ -54,6 +62,7 @@ def new_state() -> KernelState:
     state = KernelState(f=np.zeros(L.F_SIZE, dtype=np.float64), i=np.zeros(L.I_SIZE, dtype=np.int64))
     set_calibration(state, np.ones(L.NS), np.zeros(L.NS))
     state.i[L.I_TICKS_IN_STATE : L.I_TICKS_IN_STATE + L.NL] = GUARD_MIN_TICKS
+    state.i[L.I_PITOT_CHANNEL] = -1
     return state
 
 
@@ -63,36 +72,69 @@ def set_calibration(
     bias: NDArray[np.float64] | list[float],
     min_v: NDArray[np.float64] | list[float] | None = None,
     max_v: NDArray[np.float64] | list[float] | None = None,
+    q_pa: float | None = None,
 ) -> None:
-    """Cp_i = scale_i * v_i + bias_i; a volt outside [min_v, max_v] counts as saturated."""
+    """Cp_i = scale_i * v_i + bias_i; a volt outside [min_v, max_v] counts as saturated.
+
+    ``q_pa``: the dynamic pressure this calibration divides by, so that ``window_stats`` can
+    put the window's mean Cp on the window's Pitot q (``set_pitot``).
+    """
     state.f[L.F_SCALE : L.F_SCALE + L.NS] = scale
     state.f[L.F_BIAS : L.F_BIAS + L.NS] = bias
     state.f[L.F_VMIN : L.F_VMIN + L.NS] = -np.inf if min_v is None else min_v
     state.f[L.F_VMAX : L.F_VMAX + L.NS] = np.inf if max_v is None else max_v
+    state.f[L.F_Q_CAL] = 0.0 if q_pa is None else q_pa
+
+
+def set_pitot(state: KernelState, channel: int, gain_pa_per_v: float, zero_v: float) -> None:
+    """Average volts[channel] over every window: q = gain * (mean volts - zero) (ARCHITECTURE.md)."""
+    if channel < L.NS:
+        raise ValueError(
+            f"Pitot channel {channel} is a sensor channel; give its index after the {L.NS} sensors"
+        )
+    state.i[L.I_PITOT_CHANNEL] = channel
+    state.f[L.F_PITOT_GAIN] = gain_pa_per_v
+    state.f[L.F_PITOT_ZERO] = zero_v
 
 
 def reset_accumulators(state: KernelState) -> None:
     """Zero the window statistics (not the signals, the moving averages nor the guard)."""
     state.f[L.F_ACC_MEAN : L.F_ACC_TAP + L.NS] = 0.0
+    state.f[L.F_ACC_PITOT] = 0.0
     state.i[L.I_WINDOW_TICKS : L.I_SATURATED + 1] = 0
+    state.i[L.I_PITOT_TICKS] = 0
 
 
 def window_stats(state: KernelState) -> WindowStats:
-    """Read the accumulators into plain Python numbers."""
+    """Read the accumulators into plain Python numbers (mean Cp on the window's q, see ``set_pitot``)."""
     f, i = state.f, state.i
     ticks = int(i[L.I_WINDOW_TICKS])
     denominator = max(ticks, 1)
+    q_window = _window_q(state)
+    rescale = 1.0 if q_window is None else float(f[L.F_Q_CAL]) / q_window
     return WindowStats(
         window_ticks=ticks,
-        mean_cp=float(f[L.F_ACC_MEAN]) / denominator,
-        mean_cp_per_tap=[float(v) / denominator for v in f[L.F_ACC_TAP : L.F_ACC_TAP + L.NS]],
+        mean_cp=rescale * float(f[L.F_ACC_MEAN]) / denominator,
+        mean_cp_per_tap=[rescale * float(v) / denominator for v in f[L.F_ACC_TAP : L.F_ACC_TAP + L.NS]],
         duty_cycle=[int(v) / denominator for v in i[L.I_ON_TICKS : L.I_ON_TICKS + L.NL]],
         switch_count=[int(v) for v in i[L.I_SWITCHES : L.I_SWITCHES + L.NL]],
         nan_holds=int(i[L.I_NAN_HOLDS]),
         guard_deferrals=int(i[L.I_DEFERRALS]),
         nonfinite_ticks=int(i[L.I_NONFINITE]),
         saturated_ticks=int(i[L.I_SATURATED]),
+        q_window_pa=q_window,
     )
+
+
+def _window_q(state: KernelState) -> float | None:
+    """gain * (mean Pitot volts over the window - zero), when it is a positive number and the
+    calibration's own q is known; None otherwise (the calibration's q then stands)."""
+    f, i = state.f, state.i
+    readings = int(i[L.I_PITOT_TICKS])
+    if i[L.I_PITOT_CHANNEL] < 0 or readings == 0 or not f[L.F_Q_CAL] > 0.0:
+        return None
+    q = float(f[L.F_PITOT_GAIN] * (f[L.F_ACC_PITOT] / readings - f[L.F_PITOT_ZERO]))
+    return q if np.isfinite(q) and q > 0.0 else None
 
 
 def lines(state: KernelState) -> list[int]:
@@ -101,16 +143,85 @@ def lines(state: KernelState) -> list[int]:
 
 
 @kernel_jit_inline
+def _rebuild_suffix(sf: NDArray[np.float64], ring: int, pos: int, window: int) -> None:
+    """At ring slot p, the sum of the block's samples from p to the block's newest (slot pos - 1).
+
+    Summed from the newest sample back, from the ring alone: no earlier sample leaves a trace.
+    The ring holds ``window`` (sample, suffix) pairs.
+    """
+    acc = 0.0
+    for m in range(pos - 1, -1, -1):
+        acc += sf[ring + 2 * m]
+        sf[ring + 2 * m + 1] = acc
+    for m in range(window - 1, pos, -1):
+        acc += sf[ring + 2 * m]
+        sf[ring + 2 * m + 1] = acc
+
+
+@kernel_jit_inline
+def _group_difference(sf: NDArray[np.float64], base: int, index: int) -> float:
+    """Mean of ``sf[base + tap]`` over the left (index 0) or top (1) taps minus the right or bottom."""
+    if index == 0:
+        plus = 0.0
+        minus = 0.0
+        for t in _LEFT:
+            plus += sf[base + t]
+        for t in _RIGHT:
+            minus += sf[base + t]
+        return plus / len(_LEFT) - minus / len(_RIGHT)
+    plus = 0.0
+    minus = 0.0
+    for t in _TOP:
+        plus += sf[base + t]
+    for t in _BOTTOM:
+        minus += sf[base + t]
+    return plus / len(_TOP) - minus / len(_BOTTOM)
+
+
+@kernel_jit_inline
+def _update_long_means(sf: NDArray[np.float64], si: NDArray[np.int64]) -> None:
+    """1 s window-exact means of the raw-Cp group differences (same suffix + prefix scheme, LMA samples)."""
+    pos = si[L.I_LONG_POS]
+    count = si[L.I_LONG_COUNT]
+    if count < _LMA:
+        count += 1
+        si[L.I_LONG_COUNT] = count
+    inverse = 1.0 / count
+    after = pos + 1 if pos + 1 < _LMA else 0
+    for g in range(L.N_GROUP_SIGNALS):
+        value = _group_difference(sf, L.F_CP, g)
+        ring = L.F_LONG_RING + 2 * _LMA * g
+        phase = (g * _LMA) // L.N_GROUP_SIGNALS
+        if pos == phase:
+            _rebuild_suffix(sf, ring, pos, _LMA)
+            prefix = value
+        else:
+            prefix = sf[L.F_LONG_PREFIX + g] + value
+        older = 0.0 if after == phase else sf[ring + 2 * after + 1]
+        sf[L.F_LONG_PREFIX + g] = prefix
+        sf[ring + 2 * pos] = value
+        sf[L.F_LONG_MEAN + g] = (older + prefix) * inverse
+    si[L.I_LONG_POS] = after
+
+
+@kernel_jit_inline
 def _update_signals(
     sf: NDArray[np.float64], si: NDArray[np.int64], volts: NDArray[np.float64]
 ) -> tuple[float, bool, bool]:
-    """Calibrate, update moving averages and fluctuation rings; return (sum Cp, nonfinite, saturated)."""
+    """Calibrate, update moving averages and fluctuation rings; return (sum Cp, nonfinite, saturated).
+
+    The window sum of channel c is (suffix sum of the part of the previous block still in the
+    window) + (prefix sum of the current block): both are sums over window samples only, so a
+    sample that has left the window (huge, NaN or Inf) leaves no trace and a window of zeros
+    sums to exactly 0. Channel c starts a block at ring position c * MA // NS.
+    """
     pos = si[L.I_POS]
     count = si[L.I_COUNT]
     if count < _MA:
         count += 1
         si[L.I_COUNT] = count
     inverse = 1.0 / count
+    after = pos + 1 if pos + 1 < _MA else 0
     cp_sum = 0.0
     nonfinite = False
     saturated = False
@@ -121,15 +232,17 @@ def _update_signals(
         cp = sf[L.F_SCALE + c] * v + sf[L.F_BIAS + c]
         if not np.isfinite(cp):
             nonfinite = True
-        ring = L.F_MA_RING + c * _MA
-        running = sf[L.F_MSUM + c] + cp - sf[ring + pos]
-        sf[ring + pos] = cp
-        if not np.isfinite(running):
-            running = 0.0
-            for m in range(_MA):
-                running += sf[ring + m]
-        sf[L.F_MSUM + c] = running
-        mean = running * inverse
+        ring = L.F_MA_RING + 2 * _MA * c
+        phase = (c * _MA) // _NS
+        if pos == phase:
+            _rebuild_suffix(sf, ring, pos, _MA)
+            prefix = cp
+        else:
+            prefix = sf[L.F_PREFIX + c] + cp
+        older = 0.0 if after == phase else sf[ring + 2 * after + 1]
+        sf[L.F_PREFIX + c] = prefix
+        sf[ring + 2 * pos] = cp
+        mean = (older + prefix) * inverse
         fluct = cp - mean
         sf[L.F_CP + c] = cp
         sf[L.F_MEAN + c] = mean
@@ -138,7 +251,8 @@ def _update_signals(
         sf[fring + pos] = fluct
         sf[fring + pos + _MA] = fluct
         cp_sum += cp
-    si[L.I_POS] = pos + 1 if pos + 1 < _MA else 0
+    si[L.I_POS] = after
+    _update_long_means(sf, si)
     return cp_sum, nonfinite, saturated
 
 
@@ -186,6 +300,8 @@ def _run_program(
             value = sf[L.F_MORLET_OUT + index]
         elif kind == L.KIND_HARMONIC:
             value = _HARMONIC_TABLE[index, k % _HARMONIC_PERIODS[index]]
+        elif kind == L.KIND_GROUP:
+            value = _group_difference(sf, L.F_MEAN, index) if index < 2 else sf[L.F_LONG_MEAN + index - 2]
         sf[regs + r] = value
     for o in range(n_outputs):
         sf[regs + n_inputs + o] = 0.0
@@ -259,18 +375,25 @@ def _drive_lines(
 def _accumulate(
     sf: NDArray[np.float64],
     si: NDArray[np.int64],
+    volts: NDArray[np.float64],
     cp_sum: float,
     nonfinite: bool,
     saturated: bool,
     in_window: bool,
 ) -> None:
-    """Count the tick and, in the window, add its Cp and sensor flags to the J statistics."""
+    """Count the tick and, in the window, add its Cp, sensor flags and Pitot volts to the J statistics."""
     si[L.I_TICKS] += 1
     if in_window:
         si[L.I_WINDOW_TICKS] += 1
         sf[L.F_ACC_MEAN] += cp_sum / _NS
         for c in range(_NS):
             sf[L.F_ACC_TAP + c] += sf[L.F_CP + c]
+        pitot = si[L.I_PITOT_CHANNEL]
+        if pitot >= 0:
+            v = volts[pitot]
+            if np.isfinite(v):
+                sf[L.F_ACC_PITOT] += v
+                si[L.I_PITOT_TICKS] += 1
         if nonfinite:
             si[L.I_NONFINITE] += 1
         if saturated:
@@ -293,7 +416,7 @@ def tick(
     _morlet(law_i, sf, si)
     _run_program(law_i, law_f, sf, k)
     _drive_lines(law_i, sf, si, in_window, u_out)
-    _accumulate(sf, si, cp_sum, nonfinite, saturated, in_window)
+    _accumulate(sf, si, volts, cp_sum, nonfinite, saturated, in_window)
     keep_alive(law_i, law_f, sf, si, volts, u_out)
 
 
