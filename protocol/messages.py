@@ -285,6 +285,12 @@ class Status(_Message):
     chore_max_us: float = Field(
         default=0.0, description="longest between-evaluation chore (result, spool, trace)"
     )
+    tick_thread_longest_op_us: float = Field(
+        default=0.0, description="longest operation of the loop's tick thread other than the tick itself"
+    )
+    tick_thread_op_max_us: dict[str, float] = Field(
+        default_factory=dict, description="that maximum by kind of operation (frame, state, phase, ...)"
+    )
     messages_handled: int = 0
     handle_p99_us: float = 0.0
     handle_max_us: float = 0.0

@@ -103,10 +103,6 @@ class LoopConfig(BaseModel):
     )
     sim_variant: str = Field(default="default", description="named plant variant from sim_plant_file")
     sim_multi_input: bool = Field(default=True, description="simulated plant with 4 independent edges")
-    companion: bool = Field(
-        default=True,
-        description="serve the socket from a forked companion process (decode, validate, compile, lease)",
-    )
     companion_keep_warm_ms: float = Field(
         default=5.0,
         ge=0,

@@ -10,7 +10,6 @@ from __future__ import annotations
 import hashlib
 import math
 from dataclasses import dataclass, field
-from datetime import datetime
 from typing import Any
 
 import numpy as np
@@ -20,7 +19,6 @@ from protocol.errors import ErrorCode
 from protocol.inputs import InputKind, parse_input
 from protocol.messages import Baseline, Evaluate, RequestId, replay_ticks
 from rt_loop.daemon.config import LoopConfig
-from rt_loop.daemon.recorder import TraceBuffer
 from rt_loop.law.compile import OFF_LAW, CompiledLaw, compile_law
 from rt_loop.law.replay import REPLAY_LAW, commands_from_bytes
 
@@ -51,12 +49,10 @@ class Job:
     record_trace: bool
     unforced_ticks: int = 0
     replay: NDArray[np.uint8] | None = None
-    trace: TraceBuffer | None = None
-    unforced: TraceBuffer | None = None
-    prepared: bool = False
+    seq: int = 0
     started: bool = False
     rest_s: float = 0.0
-    started_utc: datetime | None = None
+    started_unix: float = 0.0
     first_sample_index: int = 0
     late_samples_start: int = 0
     window_missed: int = 0
@@ -243,15 +239,6 @@ def job_from_frame(frame: dict[str, Any]) -> Job:
     )
 
 
-def prepare(job: Job, n_aux: int) -> None:
-    """Allocate the job's trace buffers (while valves are OFF, never during a window)."""
-    if job.record_trace:
-        job.trace = TraceBuffer(job.settle_ticks + job.window_ticks, n_aux)
-    if job.unforced_ticks:
-        job.unforced = TraceBuffer(job.unforced_ticks, 0)
-    job.prepared = True
-
-
 __all__ = [
     "Job",
     "JobRejectedError",
@@ -261,5 +248,4 @@ __all__ = [
     "job_from_frame",
     "job_to_frame",
     "max_replay_ticks",
-    "prepare",
 ]

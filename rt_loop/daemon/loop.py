@@ -1,13 +1,18 @@
-"""The loop daemon: one thread running the tick and the state machine; the protocol beside it.
+"""The tick thread: wait for the clock, read, one numba tick, write, record the sample, one frame.
 
-Per tick: wait for the deadline (sleep then spin; the DAQ's sample clock on hardware), read,
-run the kernel, write, time it. After the write, in the slack before the next deadline:
-at most one message, then (every ``_HOUSEKEEPING_TICKS``) result finalisation (only once
-the valves are OFF), logs and the systemd watchdog. With ``companion`` (the default) the
-ZeroMQ socket, decoding, validation, compiling and the lease live in a forked companion
-process (``rt_loop.daemon.companion``) and a "message" here is one frame of its link: a packed job,
-a lease change or a forwarded request; without it this thread serves the socket itself.
-Nothing here logs, validates or allocates between a deadline and its write.
+Per tick: wait for the deadline (sleep then spin; the DAQ's sample clock on hardware),
+read, run the kernel, write (OFF between evaluations, which also kicks a DAQmx watchdog),
+copy the sample into the shared-memory ring (``rt_loop.daemon.ring``), and in the slack
+before the next deadline apply at most one small frame from the companion (``frames.ToLoop``).
+The state machine (rest -> settle -> window, FAULT) turns here, between ticks. Everything
+else (the socket, results, traces, the spool, logs, ``status``) is the companion's
+(``rt_loop.daemon.companion``), which reads the samples from the ring; this thread sends it
+small frames (``frames.ToCompanion``). Each operation besides the tick is timed; the longest
+is published in the ring's header (``tick_thread_longest_op_us`` in ``status``).
+
+Unpaced (simulation only), phases run in blocks of ticks inside one numba call
+(``rt_loop.daemon.unpaced``), and simulated time stands still while nothing is queued: the
+same jobs on the same seed give the same results however long the loop sat idle.
 """
 
 from __future__ import annotations
@@ -17,31 +22,24 @@ import signal
 import time
 from collections import deque
 from collections.abc import Callable
-from datetime import UTC, datetime
-from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 from uuid import uuid4
 
 import numpy as np
 import structlog
-from pydantic import BaseModel
 
 from hw_drivers.base import DaqBackend, DaqError
 from hw_drivers.fused import fused_arguments, sim_tick, warm_up_fused
 from hw_drivers.spin_tick import T_DONE, T_WAKE, new_times, spin_tick, warm_up_spin_tick
 from protocol import codec
 from protocol.constants import GUARD_MIN_TICKS, N_SENSORS
-from protocol.errors import ErrorCode, ProtocolError
-from protocol.messages import (
-    Rejected,
-    ResultMessage,
-)
+from protocol.errors import ErrorCode
 from protocol.rig import RigConfig
-from rt_loop.daemon.companion import CompanionProcess, start_companion
+from rt_loop.daemon.companion import CompanionHandle, start_companion
 from rt_loop.daemon.config import LoopConfig
-from rt_loop.daemon.jobs import Job, job_from_frame, prepare
+from rt_loop.daemon.frames import WINDOW_STATS_FIELDS, ToCompanion, ToLoop
+from rt_loop.daemon.jobs import Job, job_from_frame
 from rt_loop.daemon.link import Link, LinkClosedError
-from rt_loop.daemon.outcome import BaselineRef, ResultContext, build_result
 from rt_loop.daemon.realtime import (
     RealtimeReport,
     apply_realtime,
@@ -50,12 +48,20 @@ from rt_loop.daemon.realtime import (
     drop_realtime,
     freeze_gc,
 )
-from rt_loop.daemon.recorder import write_trace
-from rt_loop.daemon.requests import RequestHandlers
-from rt_loop.daemon.server import LoopServer
-from rt_loop.daemon.spool import Spool
+from rt_loop.daemon.ring import (
+    DEFAULT_CAPACITY,
+    H_DAQ_ERRORS,
+    H_LATE_SAMPLES,
+    H_LONGEST_OP_NS,
+    PHASE_NONE,
+    PHASE_SETTLE,
+    PHASE_WINDOW,
+    SampleRing,
+    record_sample,
+)
+from rt_loop.daemon.spool import check_writable
 from rt_loop.daemon.states import LoopState, check_transition
-from rt_loop.daemon.timing import Histogram, sleep_until, wait_until
+from rt_loop.daemon.unpaced import run_ticks, warm_up_run_ticks
 from rt_loop.law import kernel
 from rt_loop.law import layout as L
 from rt_loop.law.compile import OFF_LAW
@@ -65,15 +71,25 @@ from sim_plant.layout import D_M, D_V3
 log = structlog.get_logger("rt_loop")
 
 _HOUSEKEEPING_TICKS = 100
+_BLOCK_TICKS = 4096
+"""Longest block of unpaced ticks in one numba call (frames are applied between blocks)."""
+_IDLE_WAIT_S = 0.05
+"""Unpaced and idle: how long one wait for a frame from the companion lasts."""
 Notifier = Callable[[str], Any]
+Front = Literal["process", "thread", "manual"]
 
 
 def _no_notify(_: str) -> None:
     return None
 
 
-class LoopDaemon(RequestHandlers):
-    """The ``lgpc loop`` process: construct, ``start()`` (DAQ, socket, warm-up, READY), ``run()``."""
+class LoopDaemon:
+    """The ``lgpc loop`` process: construct, ``start()`` (DAQ, companion, warm-up, READY), ``run()``.
+
+    ``front`` says where the companion runs: a forked process (``process``, the daemon), a
+    thread of this process serving the socket (``thread``), or an object the caller pumps
+    (``manual``, in-process tests without a socket: ``companion.pump()``).
+    """
 
     def __init__(
         self,
@@ -81,37 +97,32 @@ class LoopDaemon(RequestHandlers):
         rig: RigConfig,
         daq: DaqBackend,
         *,
-        serve: bool = True,
+        front: Front = "process",
         notify: Notifier = _no_notify,
         watchdog_s: float | None = None,
+        ring_capacity: int = DEFAULT_CAPACITY,
     ) -> None:
         self.config = config
         self.rig = rig
         self.daq = daq
         self.notify = notify
+        self.front: Front = front
         self.rate_hz = rig.sample_rate_hz
         self.period_ns = round(1e9 / self.rate_hz)
         self.margin_ns = int(config.sleep_margin_us * 1000)
         self.handle_slack_ns = int(config.handle_slack_us * 1000)
-        self.serve = serve
-        self.server: LoopServer | None = None
+        self.loop_id = uuid4().hex[:12]
+        self.companion: CompanionHandle | None = None
         self.link: Link | None = None
-        self.companion: CompanionProcess | None = None
         self.companion_lost = False
+        self.stop_reason: str | None = None
         self._enqueued_seq = 0
         self._mirror_dirty = True
-        self._lease_client: str | None = None
-        self._front_stats: dict[str, list[float]] = {}
-        self.outbox: list[tuple[bytes, BaseModel | bytes]] = []
-        self.loop_id = uuid4().hex[:12]
-        self.spool = Spool(config.spool_dir)
         self.kstate = kernel.new_state()
         self.volts = np.zeros(max(daq.n_analog, N_SENSORS), dtype=np.float64)
         self.u = np.zeros(L.NL, dtype=np.uint8)
-        self.cp_view = self.kstate.f[L.F_CP : L.F_CP + L.NS]
         self.line_view = self.kstate.i[L.I_LINE : L.I_LINE + L.NL]
-        aux_start = len(rig.sensors) + (1 if rig.q.pitot is not None else 0)
-        self.aux_view = self.volts[aux_start : aux_start + len(rig.auxiliary)]
+        self.ring = SampleRing(self.volts.shape[0] - N_SENSORS, ring_capacity)
         self.p0_index = rig.auxiliary_index("reservoir_pressure")
         self._p0 = (0, 1.0, 0.0, 0.0)
         if self.p0_index is not None and config.rest_p0_recovered is not None:
@@ -127,108 +138,96 @@ class LoopDaemon(RequestHandlers):
         self.phase: str | None = None
         self.queue: deque[Job] = deque()
         self.current: Job | None = None
-        self.finished: Job | None = None
-        self.baseline: BaselineRef | None = None
-        self._last_baseline_reasons: list[str] = []
         self.invalid_in_row = 0
         self.fault_reason: str | None = None
         self.shutting_down = False
+        self.lease_client: str | None = None
         # what the tick runs
         self.law_i = OFF_LAW.law_i
         self.law_f = OFF_LAW.law_f
         self.replay_cmds: np.ndarray | None = None
         self.replay_n = 1
         self.in_window = False
-        self.trace_buf: Any = None
-        self.unforced_buf: Any = None
+        self.ring_job = 0
+        self.ring_phase = PHASE_NONE
         self.rest_watch = False
         self.job_k = 0
         self.k = -1
         self.t0_ns = 0
         self.phase_left = 1 << 62
         self.valves_off_k = 0
-        # timing
-        self.win_lateness = Histogram()
-        self.win_compute = Histogram()
-        self.run_lateness = Histogram()
-        self.run_compute = Histogram()
-        self.all_windows_lateness = Histogram()
-        self.all_windows_compute = Histogram()
-        self.all_windows_missed = 0
-        self.chore_ns = Histogram()
+        # counters
         self.missed_total = 0
         self.daq_errors_total = 0
         self.ticks_run = 0
-        self._missed_at_last_second = 0
-        self._started_ns = time.perf_counter_ns()
+        self.longest_op_ns = 0
+        self.op_max_ns: dict[str, int] = {}
         # housekeeping
         self._stop_signal: int | None = None
-        self._log_queue: list[dict[str, Any]] = []
-        self._chores_due = False
         self._next_housekeeping = 0
-        self._local_holder: bytes | None = None
-        self._resend: deque[str] = deque()
-        self._next_resend_ns = 0
-        self._next_heartbeat_ns = 0
-        self._next_second_ns = 0
         self._watchdog_period_ns = int(min(1.0, watchdog_s / 2 if watchdog_s else 1.0) * 1e9)
         self._next_watchdog_ns = 0
         self._missed_at_last_ping = 0
-        self.sim_diag = getattr(daq, "diag", None) if hasattr(daq, "plant_config") else None
+        self._plant_diag = getattr(daq, "diag", None) if hasattr(daq, "plant_config") else None
+        self._diag = self._plant_diag if self._plant_diag is not None else np.zeros(max(D_M, D_V3) + 1)
+        self._m_index = D_M if self._plant_diag is not None else -1
         self.fused = fused_arguments(daq, self.volts) if config.fused_sim else None
-        self._m_sum = 0.0
-        self._v3_sum = 0.0
-        self._handlers: dict[str, Callable[[bytes, Any], None]] = {
-            "hello": self._on_hello,
-            "evaluate": self._on_evaluate,
-            "baseline": self._on_baseline,
-            "status": self._on_status,
-            "abort": self._on_abort,
-            "ack": self._on_ack,
-            "heartbeat": self._on_heartbeat,
-            "reset": self._on_reset,
-            "bye": self._on_bye,
-        }
-        self.handle_ns = Histogram()
-        self.handle_ns_by_type: dict[str, Histogram] = {}
 
     # ------------------------------------------------------------------ lifecycle
 
     def start(self) -> None:
-        """Probe the codec, compile the kernels, open the DAQ (valves OFF), bind, set up RT, then READY."""
+        """Check the directories, compile the kernels, start the companion, DAQ (valves OFF), RT, READY.
+
+        A spool or trace directory that cannot be written raises ``StorageError`` before anything starts.
+        """
+        check_writable(self.config.spool_dir, "spool directory", "--spool-dir")
+        check_writable(self.config.trace_dir, "trace directory", "--trace-dir")
         codec.probe()
         kernel.warm_up()
         warm_up_replay()
+        ring = self.ring.arrays
+        scratch = SampleRing(ring.n_extra, capacity=4).arrays
+        record_sample(
+            scratch.header,
+            scratch.ints,
+            scratch.floats,
+            scratch.diag,
+            scratch.lines,
+            0,
+            0,
+            0,
+            0,
+            0,
+            False,
+            self.kstate.f.copy(),
+            self.volts.copy(),
+            self.u.copy(),
+            self._diag.copy(),
+            self._m_index,
+            D_V3,
+        )
         if self.fused is not None:
             warm_up_fused(self.fused)
-            warm_up_spin_tick(self.fused)
-        for pending in self.spool.pending():
-            self._check_spooled(*pending)
+            if self.clock == "software":
+                warm_up_spin_tick(self.fused)
+            if self.clock == "unpaced":
+                warm_up_run_ticks(self.fused, ring.n_extra, self._m_index, D_V3)
         rt_wanted = self.config.realtime and self.clock != "unpaced"
         cpu = self.config.cpu if self.config.cpu is not None else default_cpu()
-        if self.serve and self.config.companion:
-            self.companion = start_companion(
-                self.config, self.rig, self.loop_id, self.rate_hz, self.clock, cpu
-            )
-            self.link = self.companion.link
-            try:
-                self.companion.wait_ready()
-            except BaseException:
-                self.companion.stop()
-                self.companion = None
-                self.link = None
-                raise
+        self.companion = start_companion(
+            self.front, self.config, self.rig, self.ring, (self.loop_id, self.rate_hz, self.clock), cpu
+        )
+        self.link = self.companion.link
+        try:
+            self.companion.wait_ready()
+        except BaseException:
+            self.companion.stop()
+            self.companion = None
+            self.link = None
+            raise
         self.daq.start()
         self.daq.write(self.u)
         self.daq.safe_state()
-        if self.serve and self.link is None:
-            self.server = LoopServer(
-                self.config.endpoint,
-                max_message_bytes=self.config.max_message_bytes,
-                curve_secret_key_file=self.config.curve_secret_key_file,
-                io_thread_priority=max(1, self.config.rt_priority - 10) if rt_wanted else None,
-                io_thread_cpu=cpu if rt_wanted else None,
-            )
         self.realtime = apply_realtime(
             enabled=rt_wanted,
             priority=self.config.rt_priority,
@@ -236,8 +235,7 @@ class LoopDaemon(RequestHandlers):
             mlock=self.config.mlock,
             timer_slack_ns=self.config.timer_slack_ns,
         )
-        if self.link is not None:
-            self._publish_state()
+        self._publish_state()
         log.info(
             "loop_ready",
             endpoint=self.endpoint,
@@ -245,9 +243,9 @@ class LoopDaemon(RequestHandlers):
             clock=self.clock,
             realtime_granted=self.realtime.granted,
             realtime_missing=self.realtime.missing,
-            unacked=len(self.spool),
             loop_id=self.loop_id,
-            companion_pid=self.companion.pid if self.companion is not None else None,
+            companion_pid=self.companion.pid,
+            daq_lines=self._daq_lines(),
         )
         if self.config.freeze_gc and self.clock != "unpaced":
             freeze_gc(self.realtime)
@@ -261,10 +259,13 @@ class LoopDaemon(RequestHandlers):
 
     @property
     def endpoint(self) -> str:
-        """The bound endpoint (the real port when the configured one was ``*``)."""
-        if self.companion is not None:
-            return self.companion.endpoint
-        return self.server.endpoint if self.server is not None else ""
+        """The bound endpoint (the real port when the configured one was ``*``); empty without a socket."""
+        return self.companion.endpoint if self.companion is not None else ""
+
+    def _daq_lines(self) -> list[int]:
+        """The lines the DAQ holds now (its latch when it has one, else the last write)."""
+        latched = getattr(self.daq, "latched_lines", None)
+        return [int(v) for v in (latched if latched is not None else self.u)]
 
     def install_signal_handlers(self) -> None:
         """SIGINT/SIGTERM only set a flag; the loop stops at the next tick boundary."""
@@ -273,124 +274,105 @@ class LoopDaemon(RequestHandlers):
 
     def _on_signal(self, signum: int, _frame: object) -> None:
         self._stop_signal = signum
+        self.stop_reason = f"signal {signal.Signals(signum).name}"
 
-    def request_stop(self) -> None:
-        """Stop at the next tick (what the signal handlers do)."""
-        self._stop_signal = signal.SIGTERM
+    def request_stop(self, reason: str = "stop requested") -> None:
+        """Stop at the next tick (what the signal handlers do, without a signal)."""
+        self._stop_signal = 0
+        self.stop_reason = reason
 
     def run(self, max_ticks: int | None = None) -> None:
-        """Tick until a stop is requested (or ``max_ticks`` more ticks); valves OFF on any exception."""
+        """Tick until a stop is requested (or ``max_ticks`` more ticks); valves OFF on any exception.
+
+        Unpaced and idle the loop does not tick; ``run(max_ticks)`` then returns once no frame
+        is waiting (so an in-process caller can pump its companion).
+        """
         try:
-            self._loop(max_ticks)
+            if self.clock == "unpaced":
+                self._run_unpaced(max_ticks)
+            else:
+                self._run_paced(max_ticks)
         except BaseException:
             self.daq.safe_state()
             log.exception("loop_crashed", tick=self.k, state=self.state.value)
             raise
 
     def shutdown(self) -> None:
-        """Refuse new work, valves OFF, stop the DAQ, flush results and traces, close the socket."""
+        """Refuse new work, valves OFF, stop the DAQ, let the companion finish its results, close the link."""
         self.shutting_down = True
         self.notify("STOPPING=1")
         self.daq.safe_state()
-        if self.link is not None:
-            self._publish_state()
         self.kstate.i[L.I_LINE : L.I_LINE + L.NL] = 0
         drop_realtime(self.realtime)
-        latched = getattr(self.daq, "latched_lines", None)
+        signal_number = self._stop_signal if self._stop_signal else None
         log.info(
             "loop_stopping",
-            signal=self._stop_signal,
+            signal=signal_number,
+            reason=self.stop_reason or "shutdown",
             state=self.state.value,
             tick=self.k,
-            daq_lines=None if latched is None else [int(v) for v in latched],
+            daq_lines=self._daq_lines(),
         )
         try:
             self.daq.close()
         except DaqError as exc:
             log.error("daq_close_failed", error=str(exc))
-        if self.finished is not None:
-            self._finalise()
-        self._flush_logs()
-        if self.server is not None:
-            self.server.close()
-            self.server = None
-        if self.companion is not None:
+        companion = self.companion
+        if companion is not None:
             if self.link is not None and not self.link.peer_gone:
                 self._publish_state()
-            self.companion.stop()
+            companion.stop()
             self.companion = None
-        log.info("loop_stopped", unacked=len(self.spool), ticks=self.ticks_run, missed=self.missed_total)
+        log.info(
+            "loop_stopped",
+            unacked=len(list(self.config.spool_dir.glob("*.msgpack"))),
+            ticks=self.ticks_run,
+            missed=self.missed_total,
+        )
 
     # ------------------------------------------------------------------ the tick
 
-    def _loop(self, max_ticks: int | None) -> None:
+    def _run_paced(self, max_ticks: int | None) -> None:
         daq = self.daq
         sf = self.kstate.f
         si = self.kstate.i
         volts = self.volts
         u = self.u
-        tick = kernel.tick
-        rtick = replay_tick
         period = self.period_ns
-        margin = self.margin_ns
-        clock = self.clock
-        software = clock == "software"
-        hardware = clock == "hardware"
-        software_or_hw = software or hardware
+        hardware = self.clock == "hardware"
         pc = time.perf_counter_ns
-        run_lat = self.run_lateness
-        run_comp = self.run_compute
-        cp_view = self.cp_view
-        aux_view = self.aux_view
-        server: LoopServer | Link | None = self.server if self.server is not None else self.link
+        link = self.link
+        assert link is not None
         slack = self.handle_slack_ns
-        sim_diag = self.sim_diag
         fused = self.fused
-        fused_tick: Any = sim_tick
         spin_fused: Any = spin_tick
         fa: tuple[Any, ...] = fused if fused is not None else ()
+        ring = self.ring.arrays
+        rh, ri, rf, rd, rl = ring.header, ring.ints, ring.floats, ring.diag, ring.lines
+        record: Any = record_sample
+        diag = self._diag
+        m_index = self._m_index
         times = new_times()
         stop_at = None if max_ticks is None else self.ticks_run + max_ticks
-        if hardware:
-            anchor_ns = pc()
-            anchor_k = self.k + 1
+        anchor_ns = pc()
+        anchor_k = self.k + 1
         while self._stop_signal is None and (stop_at is None or self.ticks_run < stop_at):
             k = self.k + 1
             self.k = k
-            in_numba = software and fused is not None and self.replay_cmds is None
+            in_numba = not hardware and fused is not None and self.replay_cmds is None
             if in_numba:
-                # sleep here, spin and tick inside one numba call: no Python between the wake and the write
                 deadline = self.t0_ns + k * period
-                if server is None:
-                    sleep_until(deadline, margin)
-                else:
-                    self._sleep_serving(deadline, server, spin=False)
+                self._sleep_serving(deadline, link, spin=False)
                 spin_fused(
                     *fa, self.law_i, self.law_f, sf, si, self.job_k, self.in_window, u, deadline, times
                 )
                 wake = int(times[T_WAKE])
-            elif software:
-                deadline = self.t0_ns + k * period
-                wake = (
-                    wait_until(deadline, margin) if server is None else self._sleep_serving(deadline, server)
-                )
-            elif not hardware:
-                if (
-                    server is not None
-                    and self.state in (LoopState.IDLE, LoopState.FAULT)
-                    and not server.readable()
-                ):
-                    server.wait_readable(1)
-                wake = pc()
-                deadline = wake
-            if not in_numba and fused is not None and self.replay_cmds is None:
-                fused_tick(*fused, self.law_i, self.law_f, sf, si, self.job_k, self.in_window, u)
-            elif not in_numba:
-                try:
-                    daq.read_into(volts)
-                except DaqError:
-                    volts.fill(np.nan)
-                    self._daq_read_error()
+                done = int(times[T_DONE])
+            else:
+                if not hardware:
+                    deadline = self.t0_ns + k * period
+                    wake = self._sleep_serving(deadline, link)
+                self._read_tick_write()
                 if hardware:
                     wake = pc()
                     deadline = anchor_ns + (k - anchor_k) * period
@@ -398,77 +380,222 @@ class LoopDaemon(RequestHandlers):
                         anchor_ns = wake
                         anchor_k = k
                         deadline = wake
-                if self.replay_cmds is None:
-                    tick(self.law_i, self.law_f, sf, si, volts, self.job_k, self.in_window, u)
-                else:
-                    rtick(
-                        self.law_i,
-                        sf,
-                        si,
-                        volts,
-                        self.replay_cmds,
-                        self.job_k % self.replay_n,
-                        self.in_window,
-                        u,
-                    )
-                try:
-                    daq.write(u)
-                except DaqError as exc:
-                    self._enter_fault(f"DAQ write failed: {exc}")
-            done = int(times[T_DONE]) if in_numba else pc()
-            self.ticks_run += 1
+                done = pc()
             lateness = wake - deadline
-            compute = done - wake
-            missed = software_or_hw and done > deadline + period
-            run_lat.record(lateness)
-            run_comp.record(compute)
-            if missed:
-                self.missed_total += 1
-            if self.in_window:
-                self.win_lateness.record(lateness)
-                self.win_compute.record(compute)
-                if missed and self.current is not None:
-                    self.current.window_missed += 1
-                if sim_diag is not None:
-                    self._m_sum += sim_diag[D_M]
-                    self._v3_sum += sim_diag[D_V3]
-            trace = self.trace_buf
-            if trace is not None:
-                trace.record(cp_view, u, lateness * 1e-3, aux_view)
-            unforced = self.unforced_buf
-            if unforced is not None:
-                unforced.record(cp_view, u, 0.0, aux_view)
-                if unforced.full:
-                    self.unforced_buf = None
-            self.job_k += 1
-            self.phase_left -= 1
-            if self.rest_watch and self._p0_recovered():
-                self.phase_left = 0
-            if self.phase_left <= 0:
-                self._phase_end()
-            if (
-                server is not None
-                and server.readable()
-                and (not software or deadline + period - pc() > slack)
-            ):
-                self._service_one(server)
-            if self.ticks_run >= self._next_housekeeping or self._chores_due:
-                if not software or deadline + period - pc() > slack:
-                    self._housekeeping(pc())
+            missed = done > deadline + period
+            record(
+                rh,
+                ri,
+                rf,
+                rd,
+                rl,
+                k,
+                self.ring_job,
+                self.ring_phase,
+                lateness,
+                done - wake,
+                missed,
+                sf,
+                volts,
+                u,
+                diag,
+                m_index,
+                D_V3,
+            )
+            self._after_tick(missed)
+            if link.readable() and deadline + period - pc() > slack:
+                self._timed("frame", self._service_one)
+            if self.ticks_run >= self._next_housekeeping:
+                if deadline + period - pc() > slack:
+                    self._timed("housekeeping", self._housekeeping)
                     self._next_housekeeping = self.ticks_run + _HOUSEKEEPING_TICKS
                 else:
                     self._next_housekeeping = self.ticks_run + 1
-            if (
-                self._mirror_dirty
-                and self.link is not None
-                and (not software or deadline + period - pc() > slack)
-            ):
+            if self._mirror_dirty and deadline + period - pc() > slack:
+                self._timed("state", self._publish_state)
+            _ = daq
+
+    def _run_unpaced(self, max_ticks: int | None) -> None:
+        """Ticks while there is work, in numba blocks on the fused path; stand still while idle."""
+        link = self.link
+        assert link is not None
+        ring = self.ring
+        stop_at = None if max_ticks is None else self.ticks_run + max_ticks
+        while self._stop_signal is None and (stop_at is None or self.ticks_run < stop_at):
+            if link.readable():
+                self._service_one()
+                if self._mirror_dirty:
+                    self._publish_state()
+                continue
+            if self._mirror_dirty:
                 self._publish_state()
+            if self.ticks_run >= self._next_housekeeping:
+                self._housekeeping()
+                self._next_housekeeping = self.ticks_run + _HOUSEKEEPING_TICKS
+            if not self._has_work():
+                if max_ticks is not None:
+                    return
+                link.flush()
+                link.wait_readable(int(_IDLE_WAIT_S * 1000))
+                if link.peer_gone and not link.readable():
+                    self._companion_gone()
+                continue
+            room = ring.free()
+            if room <= 0:
+                select.select([link.fd], [], [], 0.0005)
+                if link.peer_gone:
+                    self._companion_gone()
+                continue
+            n = min(room, _BLOCK_TICKS, max(1, self.phase_left))
+            if stop_at is not None:
+                n = min(n, stop_at - self.ticks_run)
+            if self.fused is not None and self.replay_cmds is None and not self.rest_watch and n > 1:
+                self._unpaced_block(n)
+            else:
+                self._unpaced_tick()
 
-    def _sleep_serving(self, deadline_ns: int, server: LoopServer | Link, spin: bool = True) -> int:
-        """Sleep-then-spin to the deadline, handling messages that arrive while there is time for them.
+    def _has_work(self) -> bool:
+        """Unpaced: something to tick for (a job, or lines still closing through the guard)."""
+        return self.current is not None or bool(self.line_view.any())
 
-        The sleep is a select() on the socket's descriptor, so a request is handled within tens of
+    def _unpaced_block(self, n: int) -> None:
+        ring = self.ring.arrays
+        block: Any = run_ticks
+        fused: tuple[Any, ...] = self.fused or ()
+        block(
+            *fused,
+            self.law_i,
+            self.law_f,
+            self.kstate.f,
+            self.kstate.i,
+            self.job_k,
+            self.in_window,
+            self.u,
+            ring.header,
+            ring.ints,
+            ring.floats,
+            ring.diag,
+            ring.lines,
+            self.k + 1,
+            self.ring_job,
+            self.ring_phase,
+            self._m_index,
+            D_V3,
+            n,
+        )
+        self.k += n
+        self.ticks_run += n
+        self.job_k += n
+        self.phase_left -= n
+        if self.phase_left <= 0:
+            self._phase_end()
+
+    def _unpaced_tick(self) -> None:
+        pc = time.perf_counter_ns
+        self.k += 1
+        wake = pc()
+        if self.fused is not None and self.replay_cmds is None:
+            tick: Any = sim_tick
+            tick(
+                *self.fused,
+                self.law_i,
+                self.law_f,
+                self.kstate.f,
+                self.kstate.i,
+                self.job_k,
+                self.in_window,
+                self.u,
+            )
+        else:
+            self._read_tick_write()
+        done = pc()
+        ring = self.ring.arrays
+        record: Any = record_sample
+        record(
+            ring.header,
+            ring.ints,
+            ring.floats,
+            ring.diag,
+            ring.lines,
+            self.k,
+            self.ring_job,
+            self.ring_phase,
+            0,
+            done - wake,
+            False,
+            self.kstate.f,
+            self.volts,
+            self.u,
+            self._diag,
+            self._m_index,
+            D_V3,
+        )
+        self._after_tick(False)
+
+    def _read_tick_write(self) -> None:
+        """The three-call tick: read (NaN on a read error), kernel or replay, write (FAULT if it fails)."""
+        volts = self.volts
+        try:
+            self.daq.read_into(volts)
+        except DaqError:
+            volts.fill(np.nan)
+            self._daq_read_error()
+        if self.replay_cmds is None:
+            kernel.tick(
+                self.law_i,
+                self.law_f,
+                self.kstate.f,
+                self.kstate.i,
+                volts,
+                self.job_k,
+                self.in_window,
+                self.u,
+            )
+        else:
+            replay_tick(
+                self.law_i,
+                self.kstate.f,
+                self.kstate.i,
+                volts,
+                self.replay_cmds,
+                self.job_k % self.replay_n,
+                self.in_window,
+                self.u,
+            )
+        try:
+            self.daq.write(self.u)
+        except DaqError as exc:
+            self._enter_fault(f"DAQ write failed: {exc}")
+
+    def _after_tick(self, missed: bool) -> None:
+        """Counters and the timeline after one tick (the ring already holds its record)."""
+        self.ticks_run += 1
+        if missed:
+            self.missed_total += 1
+            if self.in_window and self.current is not None:
+                self.current.window_missed += 1
+        self.job_k += 1
+        self.phase_left -= 1
+        if self.rest_watch and self._p0_recovered():
+            self.phase_left = 0
+        if self.phase_left <= 0:
+            self._timed("phase", self._phase_end)
+
+    def _timed(self, what: str, operation: Callable[[], Any]) -> None:
+        """Run one tick-thread operation and keep the longest duration (overall and per kind)."""
+        start = time.perf_counter_ns()
+        operation()
+        elapsed = time.perf_counter_ns() - start
+        if elapsed > self.op_max_ns.get(what, 0):
+            self.op_max_ns[what] = elapsed
+            if elapsed > self.longest_op_ns:
+                self.longest_op_ns = elapsed
+                self.ring.arrays.header[H_LONGEST_OP_NS] = elapsed
+
+    def _sleep_serving(self, deadline_ns: int, link: Link, spin: bool = True) -> int:
+        """Sleep-then-spin to the deadline, applying frames that arrive while there is time for them.
+
+        The sleep is a select() on the link's descriptor, so a frame is applied within tens of
         microseconds instead of at the end of the next tick; only with ``handle_slack_us`` plus the
         sleep margin left before the deadline. ``spin=False`` returns at the margin (``spin_tick``
         spins the rest itself).
@@ -476,15 +603,15 @@ class LoopDaemon(RequestHandlers):
         pc = time.perf_counter_ns
         margin = self.margin_ns
         budget = self.handle_slack_ns + margin
-        fd = [server.fd]
+        fd = [link.fd]
         while True:
             now = pc()
             remaining = deadline_ns - now - margin
             if remaining <= 0:
                 break
-            if server.readable():
+            if link.readable():
                 if deadline_ns - now > budget:
-                    self._service_one(server)
+                    self._timed("frame", self._service_one)
                     continue
                 time.sleep(remaining * 1e-9)
                 break
@@ -501,6 +628,7 @@ class LoopDaemon(RequestHandlers):
 
     def _daq_read_error(self) -> None:
         self.daq_errors_total += 1
+        self.ring.arrays.header[H_DAQ_ERRORS] = self.daq_errors_total
         job = self.current
         if job is not None and job.started:
             job.daq_errors += 1
@@ -509,17 +637,19 @@ class LoopDaemon(RequestHandlers):
 
     # ------------------------------------------------------------------ state machine
 
+    def _send(self, kind: ToCompanion, **fields: Any) -> None:
+        if self.link is not None:
+            self.link.send(kind.value, **fields)
+
     def _transition(self, target: LoopState, reason: str) -> None:
         check_transition(self.state, target)
         self._mirror_dirty = True
-        self._log_queue.append(
-            {
-                "event": "transition",
-                "from_state": self.state.value,
-                "to_state": target.value,
-                "reason": reason,
-                "tick": self.k,
-            }
+        self._send(
+            ToCompanion.TRANSITION,
+            from_state=self.state.value,
+            to_state=target.value,
+            reason=reason,
+            tick=self.k,
         )
         self.state = target
 
@@ -529,19 +659,27 @@ class LoopDaemon(RequestHandlers):
         self.replay_cmds = None
         self.replay_n = 1
         self.in_window = False
-        self.trace_buf = None
-        self.unforced_buf = None
+        self.ring_job = 0
+        self.ring_phase = PHASE_NONE
 
     def _begin_rest(self, reason: str) -> None:
-        """Pick the next job and rest before it (the rest shrinks by the time valves were already OFF)."""
+        """Pick the next job and rest before it (the rest shrinks by the time valves were already OFF).
+
+        Unpaced, the rest ends ``max(guard, rest)`` ticks after the valves went OFF whether the loop
+        waited idle in between or not (idle does not tick), so results do not depend on idle time.
+        """
         self.current = self.queue.popleft()
         self.phase = "rest"
         rest_ticks = round(self.config.effective_rest_s * self.rate_hz)
         already = self.k - self.valves_off_k
-        self.phase_left = max(GUARD_MIN_TICKS, rest_ticks - already)
+        if self.clock == "unpaced":
+            self.phase_left = max(GUARD_MIN_TICKS, rest_ticks) - already
+        else:
+            self.phase_left = max(GUARD_MIN_TICKS, rest_ticks - already)
         self.rest_watch = self.p0_index is not None and self.config.rest_p0_recovered is not None
-        self._chores_due = True
         self._transition(LoopState.REST, reason)
+        if self.phase_left <= 0:
+            self._start_job(self.current)
 
     def _idle(self, reason: str) -> None:
         self.current = None
@@ -554,8 +692,8 @@ class LoopDaemon(RequestHandlers):
         state = self.state
         if state is LoopState.REST:
             job = self.current
-            if job is None or not job.prepared or self.finished is not None:
-                self.phase_left = 1
+            if job is None:
+                self.phase_left = 1 << 62
                 return
             self._start_job(job)
         elif state in (LoopState.BASELINE, LoopState.EVALUATING):
@@ -571,16 +709,18 @@ class LoopDaemon(RequestHandlers):
         self._update_q()
         job.q_pa = self.q_pa
         job.rest_s = (self.k - self.valves_off_k) / self.rate_hz
-        job.started_utc = datetime.now(UTC)
+        job.started_unix = time.time()
         job.started = True
         self.law_i = job.compiled.law_i
         self.law_f = job.compiled.law_f
         if job.replay is not None:
             self.replay_cmds = job.replay
             self.replay_n = int(job.replay.shape[0])
-        self.trace_buf = job.trace
         self.job_k = 0
         self.phase = "settle"
+        self.ring_job = job.seq
+        self.ring_phase = PHASE_SETTLE
+        job.first_sample_index = self.k + 1 + job.settle_ticks
         self._transition(LoopState.BASELINE if job.kind == "baseline" else LoopState.EVALUATING, job.eval_id)
         self.phase_left = job.settle_ticks
         if job.settle_ticks == 0:
@@ -590,30 +730,64 @@ class LoopDaemon(RequestHandlers):
         job = self.current
         assert job is not None
         kernel.reset_accumulators(self.kstate)
-        self.win_lateness.reset()
-        self.win_compute.reset()
-        self._m_sum = 0.0
-        self._v3_sum = 0.0
         job.window_missed = 0
         job.first_sample_index = self.k + 1
         job.late_samples_start = self.daq.late_samples
-        self.unforced_buf = job.unforced
         self.in_window = True
         self.phase = "window"
+        self.ring_phase = PHASE_WINDOW
         self.phase_left = job.window_ticks
+
+    def _window_done(self, job: Job) -> None:
+        """Tell the companion the job's window ended: counters and kernel statistics (no result here)."""
+        job.late_samples = self.daq.late_samples - job.late_samples_start
+        self.ring.arrays.header[H_LATE_SAMPLES] = self.daq.late_samples
+        stats = kernel.window_stats(self.kstate)
+        self._send(
+            ToCompanion.WINDOW_DONE,
+            seq=job.seq,
+            eval_id=job.eval_id,
+            last_k=self.k,
+            stats=[getattr(stats, name) for name in WINDOW_STATS_FIELDS],
+            window_missed=job.window_missed,
+            late_samples=job.late_samples,
+            daq_errors=job.daq_errors,
+            rest_s=job.rest_s,
+            q_pa=job.q_pa,
+            started_unix=job.started_unix,
+            first_sample_index=job.first_sample_index,
+            notes=list(job.notes),
+        )
+        bad_signals = stats.nonfinite_ticks or stats.saturated_ticks or job.daq_errors or job.late_samples
+        self.invalid_in_row = self.invalid_in_row + 1 if bad_signals else 0
 
     def _end_window(self) -> None:
         job = self.current
         assert job is not None
         self._run_off()
         self.valves_off_k = self.k
-        self.finished = job
-        self._chores_due = True
-        job.late_samples = self.daq.late_samples - job.late_samples_start
+        self._window_done(job)
+        if self.state is not LoopState.FAULT:
+            if job.window_missed > self.config.fault_missed_per_window:
+                self.current = None
+                self._enter_fault(
+                    f"{job.window_missed} missed deadlines in the window of {job.eval_id} "
+                    f"(fault_missed_per_window = {self.config.fault_missed_per_window})"
+                )
+                return
+            if self.invalid_in_row >= self.config.fault_invalid_in_row:
+                self.current = None
+                self._enter_fault(
+                    f"{self.invalid_in_row} results in a row with bad sensor or DAQ data "
+                    f"(last: {job.eval_id})"
+                )
+                return
         if self.queue:
             self._begin_rest(f"{job.eval_id} done")
         else:
             self._idle(f"{job.eval_id} done")
+        if self.clock != "unpaced":
+            collect_between_evaluations()
 
     def _enter_fault(self, reason: str) -> None:
         """Valves OFF at once (not through the guard), drop the queue, keep any window measured so far."""
@@ -626,11 +800,9 @@ class LoopDaemon(RequestHandlers):
         si[L.I_TICKS_IN_STATE : L.I_TICKS_IN_STATE + L.NL] = GUARD_MIN_TICKS
         self.u[:] = 0
         job = self.current
-        if job is not None and self.phase == "window" and self.finished is None:
-            job.late_samples = self.daq.late_samples - job.late_samples_start
+        if job is not None and self.phase == "window":
             job.notes.append(f"fault: {reason}")
-            self.finished = job
-            self._chores_due = True
+            self._window_done(job)
         elif job is not None:
             self._reject_dropped(job, ErrorCode.FAULT, f"the loop entered FAULT: {reason}")
         self._run_off()
@@ -646,232 +818,61 @@ class LoopDaemon(RequestHandlers):
         self._transition(LoopState.FAULT, reason)
 
     def _reject_dropped(self, job: Job, code: ErrorCode, message: str) -> None:
-        holder = self._holder()
-        if holder is not None:
-            self._send(holder, Rejected(id=job.request_id, code=code, message=message, eval_id=job.eval_id))
-
-    def _holder(self) -> bytes | None:
-        """Socket identity of the lease holder (without a socket: the last ``hello`` sender)."""
-        if self.server is None:
-            return self._local_holder
-        lease = self.server.lease
-        return lease.identity if lease is not None else None
-
-    # ------------------------------------------------------------------ results
-
-    def _finalise(self) -> None:
-        """Build, trace, spool and send the finished job's result (valves are OFF by now)."""
-        job = self.finished
-        self.finished = None
-        if job is None:
-            return
-        stats = kernel.window_stats(self.kstate)
-        if stats.window_ticks == 0:
-            return
-        self.all_windows_lateness.merge(self.win_lateness)
-        self.all_windows_compute.merge(self.win_compute)
-        self.all_windows_missed += job.window_missed
-        result_id = uuid4().hex[:16]
-        trace_ref = None
-        if job.trace is not None:
-            trace_ref = str(self._write_trace(job, result_id))
-        context = ResultContext(
-            clock=self.clock,
-            realtime_granted=self.realtime.granted,
-            max_missed_per_window=self.config.max_missed_per_window,
-            rate_hz=self.rate_hz,
-            calibration_hash=self.rig.calibration_hash(),
-            daq=self.config.daq,
-            seed=self.config.sim_seed if self.config.daq == "sim" else None,
-            baseline=self.baseline,
-        )
-        result, unforced = build_result(
-            job, stats, context, self.win_lateness, self.win_compute, trace_ref=trace_ref
-        )
-        diagnostics = self._diagnostics(result.j, stats.window_ticks)
-        if diagnostics:
-            result = result.model_copy(update={"diagnostics": diagnostics})
-        message = ResultMessage(
-            id=job.request_id, result_id=result_id, eval_id=job.eval_id, result=result, unforced_cp=unforced
-        )
-        payload = codec.encode(message)
-        spooled = self.spool.put(result_id, payload)
-        if job.kind == "baseline":
-            self._last_baseline_reasons = list(result.invalid_reasons)
-            if result.valid:
-                self.baseline = BaselineRef(result_id=result_id, mean_cp=result.mean_cp)
-        bad_signals = stats.nonfinite_ticks or stats.saturated_ticks or job.daq_errors or job.late_samples
-        self.invalid_in_row = self.invalid_in_row + 1 if bad_signals else 0
-        self._log_queue.append(
-            {
-                "event": "result",
-                "eval_id": job.eval_id,
-                "result_id": result_id,
-                "kind": job.kind,
-                "j": result.j,
-                "valid": result.valid,
-                "reasons": result.invalid_reasons,
-                "missed": result.timing.missed_deadlines,
-                "lateness_p999_us": result.timing.lateness_p999_us,
-            }
-        )
-        self._mirror_dirty = True
-        if self.link is not None:
-            self.link.send("result", result_id=result_id, path=str(spooled))
-        else:
-            holder = self._holder()
-            if holder is not None:
-                self._send(holder, payload)
-        if self.state is not LoopState.FAULT:
-            if job.window_missed > self.config.fault_missed_per_window:
-                self._enter_fault(
-                    f"{job.window_missed} missed deadlines in the window of {job.eval_id} "
-                    f"(fault_missed_per_window = {self.config.fault_missed_per_window})"
-                )
-            elif self.invalid_in_row >= self.config.fault_invalid_in_row:
-                self._enter_fault(
-                    f"{self.invalid_in_row} results in a row with bad sensor or DAQ data "
-                    f"(last: {result.invalid_reasons})"
-                )
-        collect_between_evaluations()
-
-    def _diagnostics(self, j: float | None, window_ticks: int) -> dict[str, float]:
-        """Plant energetics of the window (C_mu, drag coefficient, ...) with the simulated DAQ."""
-        if self.sim_diag is None or window_ticks == 0:
-            return {}
-        from sim_plant.energetics import energetics
-
-        plant_config = self.daq.plant_config  # type: ignore[attr-defined]
-        m = self._m_sum / window_ticks
-        v3 = self._v3_sum / window_ticks
-        return energetics(plant_config, 1.0 if j is None else j, m, v3)
-
-    def _write_trace(self, job: Job, result_id: str) -> Path:
-        assert job.trace is not None
-        aux = self.rig.auxiliary
-        path = self.config.trace_dir / f"{job.eval_id}-{result_id}.h5"
-        return write_trace(
-            path,
-            job.trace,
-            aux_names=[a.name for a in aux],
-            aux_gain=[a.gain_per_v for a in aux],
-            aux_offset_v=[a.offset_v for a in aux],
-            aux_units=[a.unit for a in aux],
-            attrs={
-                "eval_id": job.eval_id,
-                "result_id": result_id,
-                "kind": job.kind,
-                "law_hash": job.law_hash,
-                "sample_rate_hz": self.rate_hz,
-                "settle_samples": job.settle_ticks,
-                "window_start": job.settle_ticks,
-                "window_samples": job.window_ticks,
-                "first_sample_index": job.first_sample_index - job.settle_ticks,
-                "calibration_hash": self.rig.calibration_hash(),
-                "q_pa": job.q_pa,
-                "started_utc": job.started_utc.isoformat() if job.started_utc else "",
-            },
+        self._send(
+            ToCompanion.DROPPED,
+            seq=job.seq,
+            request_id=job.request_id,
+            eval_id=job.eval_id,
+            code=code.value,
+            message=message,
         )
 
-    def _check_spooled(self, result_id: str, payload: bytes) -> None:
-        try:
-            codec.decode_reply(payload)
-        except ProtocolError as exc:
-            moved = self.spool.quarantine(result_id)
-            log.error("spool_unreadable", result_id=result_id, error=str(exc), moved_to=str(moved))
+    # ------------------------------------------------------------------ the companion's frames
 
-    # ------------------------------------------------------------------ housekeeping
-
-    def _housekeeping(self, now_ns: int) -> None:
-        server = self.server
-        config = self.config
+    def _service_one(self) -> None:
         link = self.link
-        if link is not None:
-            link.flush()
-            if link.peer_gone and not link.readable() and not self.companion_lost:
-                self._companion_gone()
-        if server is not None:
-            self._serve_lease(server, now_ns)
-        if self.finished is not None:
-            if not self.line_view.any():
-                start = time.perf_counter_ns()
-                self._finalise()
-                self.chore_ns.record(time.perf_counter_ns() - start)
-            return
-        job = self.current
-        if self.state is LoopState.REST and job is not None and not job.prepared:
-            start = time.perf_counter_ns()
-            prepare(job, len(self.rig.auxiliary))
-            self.chore_ns.record(time.perf_counter_ns() - start)
-            return
-        self._chores_due = False
-        if self._pitot_index() is not None:
-            self._sample_pitot()
-        holder = self._holder()
-        if holder is not None and link is None:
-            if not self._resend and now_ns >= self._next_resend_ns:
-                self._resend.extend(self.spool.ids())
-                self._next_resend_ns = now_ns + int(config.resend_interval_s * 1e9)
-            budget = 8 if self.state in (LoopState.IDLE, LoopState.FAULT) else 1
-            while self._resend and budget:
-                entry = self.spool.get(self._resend.popleft())
-                if entry is not None:
-                    self._send(holder, entry)
-                    budget -= 1
-        if now_ns >= self._next_watchdog_ns:
-            self._watchdog(now_ns)
-        if now_ns >= self._next_second_ns:
-            self._each_second(now_ns)
-        elif self._log_queue:
-            self._flush_logs()
-
-    # ------------------------------------------------------------------ the companion's link
-
-    def _service_one(self, server: LoopServer | Link) -> None:
-        if not isinstance(server, Link):
-            super()._service_one(server)
-            return
-        start = time.perf_counter_ns()
+        assert link is not None
         try:
-            frame = server.receive()
+            frame = link.receive()
         except LinkClosedError:
             if not self.companion_lost:
                 self._companion_gone()
             return
-        if frame is None:
-            return
-        kind = self._apply_frame(frame)
-        self._record_handling(kind, time.perf_counter_ns() - start)
+        if frame is not None:
+            self._apply_frame(frame)
 
-    def _apply_frame(self, frame: dict[str, Any]) -> str:
-        """Act on one frame from the companion; returns what it was (for the handling histograms)."""
+    def _apply_frame(self, frame: dict[str, Any]) -> None:
+        """Act on one frame from the companion (``frames.ToLoop``)."""
         kind = frame["kind"]
-        if kind == "enqueue":
+        if kind == ToLoop.ENQUEUE:
             self._apply_enqueue(frame["seq"], frame["job"])
-            return "enqueue"
-        if kind == "forward":
-            if frame["front_stats"]:
-                self._front_stats = frame["front_stats"]
-            return self.handle_payload(frame["identity"], frame["payload"])
-        if kind == "acked":
-            self.spool.forget(frame["result_id"])
-            return "acked"
-        if kind == "lease":
-            client_id = frame["client_id"]
-            if client_id is None:
-                self._lease_lapsed(frame["reason"])
+        elif kind == ToLoop.LEASE:
+            if frame["client_id"] is None:
+                self._lease_lapsed()
             else:
-                self._lease_client = client_id
-                self._local_holder = b""
+                self.lease_client = frame["client_id"]
                 self._mirror_dirty = True
-                self._log_queue.append({"event": "lease_taken", "client_id": client_id})
-            return "lease"
-        self._log_queue.append({"event": "link_frame_unknown", "frame_kind": kind})
-        return "unknown"
+        elif kind == ToLoop.ABORT:
+            aborted = self._abort(frame["eval_id"])
+            self._send(ToCompanion.REPLY, token=frame["token"], aborted=aborted)
+        elif kind == ToLoop.RESET:
+            done = self.state is LoopState.FAULT
+            if done:
+                self.fault_reason = None
+                self.invalid_in_row = 0
+                self._transition(LoopState.IDLE, "reset")
+            self._send(ToCompanion.REPLY, token=frame["token"], reset=done, state=self.state.value)
+        elif kind == ToLoop.FAULT:
+            self._enter_fault(frame["reason"])
+        elif kind == ToLoop.STOP:
+            self.request_stop(frame["reason"])
+        else:
+            self._send(ToCompanion.EVENT, event="link_frame_unknown", frame_kind=str(kind))
 
     def _apply_enqueue(self, seq: int, packed: dict[str, Any]) -> None:
         """Queue a job the companion accepted (or reject it if the loop stopped or faulted meanwhile)."""
         job = job_from_frame(packed)
+        job.seq = seq
         self._enqueued_seq = seq
         self._mirror_dirty = True
         if self.shutting_down:
@@ -881,15 +882,46 @@ class LoopDaemon(RequestHandlers):
                 job, ErrorCode.FAULT, f"the loop is in FAULT ({self.fault_reason}); send reset"
             )
         else:
-            self._enqueue(job)
+            self.queue.append(job)
+            if self.state is LoopState.IDLE:
+                self._begin_rest(f"{job.eval_id} queued")
+
+    def _abort(self, eval_id: str | None) -> list[str]:
+        self._mirror_dirty = True
+        aborted = [job.eval_id for job in self.queue if eval_id is None or job.eval_id == eval_id]
+        self.queue = deque(job for job in self.queue if eval_id is not None and job.eval_id != eval_id)
+        job = self.current
+        if job is not None and (eval_id is None or job.eval_id == eval_id):
+            aborted.insert(0, job.eval_id)
+            if job.started:
+                self._run_off()
+                self.valves_off_k = self.k
+            if self.queue and self.state is LoopState.REST:
+                self.current = self.queue.popleft()
+                self.phase_left = max(self.phase_left, GUARD_MIN_TICKS)
+            elif self.queue:
+                self._begin_rest(f"{job.eval_id} aborted")
+            else:
+                self._idle(f"{job.eval_id} aborted")
+        return aborted
+
+    def _lease_lapsed(self) -> None:
+        """Drop the queue; a running evaluation finishes and its result is kept."""
+        self.lease_client = None
+        self._mirror_dirty = True
+        self.queue.clear()
+        job = self.current
+        if job is not None and not job.started:
+            self._idle("lease lapsed before the next evaluation started")
 
     def _publish_state(self) -> None:
-        """Send the companion what admission and ``welcome`` read: state, queue, baseline, clock."""
-        assert self.link is not None
+        """Send the companion what admission, ``welcome`` and ``status`` read: state, jobs, FAULT, ops."""
+        if self.link is None:
+            return
         self._mirror_dirty = False
         job = self.current
-        self.link.send(
-            "state",
+        self._send(
+            ToCompanion.STATE,
             state=self.state.value,
             phase=self.phase,
             fault_reason=self.fault_reason,
@@ -899,17 +931,38 @@ class LoopDaemon(RequestHandlers):
             realtime_granted=self.realtime.granted,
             realtime_missing=list(self.realtime.missing),
             enqueued_seq=self._enqueued_seq,
-            current=None if job is None else [job.eval_id, job.kind],
-            queued=[[queued.eval_id, queued.kind] for queued in self.queue],
-            baseline_id=self.baseline.result_id if self.baseline is not None else None,
-            baseline_reasons=list(self._last_baseline_reasons),
+            current=None if job is None else [job.seq, job.eval_id, job.kind],
+            queued=[[queued.seq, queued.eval_id, queued.kind] for queued in self.queue],
+            op_max_us={what: ns / 1000 for what, ns in self.op_max_ns.items()},
         )
 
     def _companion_gone(self) -> None:
-        """No one can reach the loop any more: stop (valves OFF, results kept in the spool)."""
+        """No one can reach the loop any more: stop (valves OFF); the companion kept the spool."""
         self.companion_lost = True
-        log.error("companion_lost", detail="the companion process exited; the loop stops", tick=self.k)
-        self.request_stop()
+        how = self.companion.exit_description() if self.companion is not None else "unknown"
+        log.error(
+            "companion_lost",
+            detail=f"the companion process {how}; the loop stops with the valves OFF (exit 1)",
+            tick=self.k,
+            state=self.state.value,
+        )
+        self.daq.safe_state()
+        self.request_stop(f"companion lost: {how}")
+
+    # ------------------------------------------------------------------ housekeeping
+
+    def _housekeeping(self) -> None:
+        """Every 100 ticks: flush the link, notice a lost companion, sample the Pitot, systemd watchdog."""
+        link = self.link
+        assert link is not None
+        link.flush()
+        if link.peer_gone and not link.readable() and not self.companion_lost:
+            self._companion_gone()
+        if self.rig.q.pitot is not None and self.ticks_run > 0:
+            self._sample_pitot()
+        now_ns = time.perf_counter_ns()
+        if now_ns >= self._next_watchdog_ns:
+            self._watchdog(now_ns)
 
     def _watchdog(self, now_ns: int) -> None:
         """WATCHDOG=1 only while the last period missed few deadlines (and not in FAULT)."""
@@ -920,37 +973,9 @@ class LoopDaemon(RequestHandlers):
         if missed <= allowed and self.state is not LoopState.FAULT:
             self.notify("WATCHDOG=1")
 
-    def _each_second(self, now_ns: int) -> None:
-        self._next_second_ns = now_ns + 1_000_000_000
-        missed = self.missed_total - self._missed_at_last_second
-        self._missed_at_last_second = self.missed_total
-        self._flush_logs()
-        log.info(
-            "loop_tick_stats",
-            state=self.state.value,
-            tick=self.k,
-            missed_last_s=missed,
-            missed_total=self.missed_total,
-            lateness_max_us=self.run_lateness.max_us,
-            compute_max_us=self.run_compute.max_us,
-            daq_errors=self.daq_errors_total,
-            unacked=len(self.spool),
-        )
-
-    def _flush_logs(self) -> None:
-        entries, self._log_queue = self._log_queue, []
-        for entry in entries:
-            event = entry.pop("event")
-            log.info(event, **entry)
-
-    def _pitot_index(self) -> int | None:
-        return len(self.rig.sensors) if self.rig.q.pitot is not None else None
-
     def _sample_pitot(self) -> None:
         """Pitot volts every housekeeping (50 ms), averaged over about a second; the first one calibrates."""
-        index = self._pitot_index()
-        assert index is not None
-        value = float(self.volts[index])
+        value = float(self.volts[len(self.rig.sensors)])
         if np.isfinite(value):
             previous = self._pitot_volts
             self._pitot_volts = value if previous is None else previous + 0.05 * (value - previous)
@@ -977,4 +1002,4 @@ class LoopDaemon(RequestHandlers):
         )
 
 
-__all__ = ["LoopDaemon"]
+__all__ = ["Front", "LoopDaemon"]

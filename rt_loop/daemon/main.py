@@ -1,7 +1,8 @@
 """``python -m rt_loop loop ...`` (the ``lgpc loop`` process) and ``python -m rt_loop valves-off ...``.
 
-Exit status: 0 after a clean stop, 1 after a crash (valves were driven OFF first), 2 for a
-configuration error, 3 when the DAQ is missing or failed to open.
+Exit status: 0 after a clean stop, 1 after a crash or the companion's loss (valves were driven
+OFF first), 2 for a configuration error or a spool/trace directory that cannot be written,
+3 when the DAQ is missing or failed to open.
 """
 
 from __future__ import annotations
@@ -149,6 +150,7 @@ def run_loop(args: argparse.Namespace) -> int:
     from rt_loop.daemon.companion import CompanionError
     from rt_loop.daemon.logs import configure_logging
     from rt_loop.daemon.loop import LoopDaemon
+    from rt_loop.daemon.spool import StorageError
 
     configure_logging(config.log_level)
     try:
@@ -171,6 +173,9 @@ def run_loop(args: argparse.Namespace) -> int:
     except CompanionError as exc:
         print(f"lgpc loop: cannot serve clients: {exc}", file=sys.stderr)
         status = EXIT_CRASH
+    except StorageError as exc:
+        print(f"lgpc loop: {exc}", file=sys.stderr)
+        status = EXIT_CONFIG
     except Exception:
         structlog.get_logger("rt_loop").exception("loop_failed")
         status = EXIT_CRASH
@@ -179,6 +184,7 @@ def run_loop(args: argparse.Namespace) -> int:
         daemon.shutdown()
         signal.alarm(0)
     if daemon.companion_lost and status == EXIT_OK:
+        print(f"lgpc loop: {daemon.stop_reason}; the valves are OFF, exiting 1", file=sys.stderr)
         status = EXIT_CRASH
     return status
 

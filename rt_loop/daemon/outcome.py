@@ -1,4 +1,8 @@
-"""From a finished job's window statistics and timing to the ``EvaluationResult`` it reports.
+"""From a finished job's window report and its samples to the ``EvaluationResult`` it reports.
+
+The tick thread reports a window's counters and kernel statistics (``WindowReport``, from
+its ``window_done`` frame); the companion adds the timing histograms and the unforced Cp it
+collected from the sample ring.
 
 A result is invalid (the learner re-runs it instead of ranking it) when its window had more
 missed deadlines than allowed, late samples, a non-finite or saturated sensor, DAQ errors,
@@ -16,9 +20,47 @@ import numpy as np
 from protocol.messages import ArrayPayload
 from protocol.results import EvaluationResult
 from protocol.version import SOFTWARE_VERSION
+from rt_loop.daemon.frames import WINDOW_STATS_FIELDS
 from rt_loop.daemon.jobs import Job
 from rt_loop.daemon.timing import Histogram, timing_stats
 from rt_loop.law.kernel import WindowStats
+
+
+@dataclass(frozen=True)
+class WindowReport:
+    """What the tick thread knows of a finished window (its ``window_done`` frame)."""
+
+    seq: int
+    eval_id: str
+    last_k: int
+    stats: WindowStats
+    window_missed: int
+    late_samples: int
+    daq_errors: int
+    rest_s: float
+    q_pa: float
+    started_unix: float
+    first_sample_index: int
+    notes: list[str]
+
+
+def report_from_frame(frame: dict[str, object]) -> WindowReport:
+    """The WindowReport of a ``window_done`` frame."""
+    values = dict(zip(WINDOW_STATS_FIELDS, frame["stats"], strict=True))  # type: ignore[call-overload]
+    return WindowReport(
+        seq=int(frame["seq"]),  # type: ignore[call-overload]
+        eval_id=str(frame["eval_id"]),
+        last_k=int(frame["last_k"]),  # type: ignore[call-overload]
+        stats=WindowStats(**values),
+        window_missed=int(frame["window_missed"]),  # type: ignore[call-overload]
+        late_samples=int(frame["late_samples"]),  # type: ignore[call-overload]
+        daq_errors=int(frame["daq_errors"]),  # type: ignore[call-overload]
+        rest_s=float(frame["rest_s"]),  # type: ignore[arg-type]
+        q_pa=float(frame["q_pa"]),  # type: ignore[arg-type]
+        started_unix=float(frame["started_unix"]),  # type: ignore[arg-type]
+        first_sample_index=int(frame["first_sample_index"]),  # type: ignore[call-overload]
+        notes=[str(n) for n in frame["notes"]],  # type: ignore[attr-defined]
+    )
 
 
 @dataclass(frozen=True)
@@ -44,39 +86,42 @@ class ResultContext:
     diagnostics: dict[str, float] = field(default_factory=dict)
 
 
-def invalid_reasons(job: Job, stats: WindowStats, context: ResultContext) -> list[str]:
+def invalid_reasons(job: Job, report: WindowReport, context: ResultContext) -> list[str]:
     """Why the window cannot be ranked (empty when it is valid)."""
     reasons: list[str] = []
-    if job.window_missed > context.max_missed_per_window:
+    stats = report.stats
+    if report.window_missed > context.max_missed_per_window:
         reasons.append(
-            f"{job.window_missed} missed deadlines in the window "
+            f"{report.window_missed} missed deadlines in the window "
             f"(max_missed_per_window = {context.max_missed_per_window})"
         )
-    if job.late_samples:
-        reasons.append(f"{job.late_samples} late samples reported by the DAQ")
+    if report.late_samples:
+        reasons.append(f"{report.late_samples} late samples reported by the DAQ")
     if stats.nonfinite_ticks:
         reasons.append(f"{stats.nonfinite_ticks} ticks with a non-finite sensor value")
     if stats.saturated_ticks:
         reasons.append(f"{stats.saturated_ticks} ticks with a saturated sensor")
-    if job.daq_errors:
-        reasons.append(f"{job.daq_errors} DAQ read errors")
+    if report.daq_errors:
+        reasons.append(f"{report.daq_errors} DAQ read errors")
     if stats.window_ticks < job.window_ticks:
         reasons.append(f"window cut short: {stats.window_ticks} of {job.window_ticks} samples")
-    reasons.extend(job.notes)
+    reasons.extend(report.notes)
     return reasons
 
 
 def build_result(
     job: Job,
-    stats: WindowStats,
+    report: WindowReport,
     context: ResultContext,
     lateness: Histogram,
     compute: Histogram,
     *,
     trace_ref: str | None,
+    unforced_cp: np.ndarray | None = None,
 ) -> tuple[EvaluationResult, ArrayPayload | None]:
-    """The job's EvaluationResult and, for a baseline, the unforced Cp trace of its window start."""
-    reasons = invalid_reasons(job, stats, context)
+    """The job's EvaluationResult and, for a baseline, its unforced Cp (N x 16 rows) as a 16 x N payload."""
+    stats = report.stats
+    reasons = invalid_reasons(job, report, context)
     baseline = context.baseline
     j: float | None = None
     baseline_mean: float | None = None
@@ -93,8 +138,8 @@ def build_result(
         stats.window_ticks,
         lateness,
         compute,
-        job.window_missed,
-        job.late_samples,
+        report.window_missed,
+        report.late_samples,
         context.realtime_granted,
     )
     result = EvaluationResult(
@@ -108,7 +153,7 @@ def build_result(
         window_s=max(stats.window_ticks, 1) / context.rate_hz,
         window_samples=max(stats.window_ticks, 1),
         settle_s=job.settle_ticks / context.rate_hz,
-        rest_s=max(job.rest_s, 0.0),
+        rest_s=max(report.rest_s, 0.0),
         duty_cycle=stats.duty_cycle,
         switch_count=stats.switch_count,
         nan_holds=stats.nan_holds,
@@ -116,10 +161,12 @@ def build_result(
         timing=timing,
         valid=not reasons,
         invalid_reasons=reasons,
-        q_pa=job.q_pa,
+        q_pa=report.q_pa,
         calibration_hash=context.calibration_hash,
-        started_utc=job.started_utc or datetime.now(UTC),
-        first_sample_index=max(job.first_sample_index, 0),
+        started_utc=datetime.fromtimestamp(report.started_unix, UTC)
+        if report.started_unix
+        else datetime.now(UTC),
+        first_sample_index=max(report.first_sample_index, 0),
         software_version=SOFTWARE_VERSION,
         daq=context.daq,
         seed=context.seed,
@@ -127,8 +174,8 @@ def build_result(
         diagnostics=context.diagnostics,
     )
     unforced = None
-    if job.unforced is not None and job.unforced.n:
-        data = job.unforced.cp_channels_first().astype("<f4")
+    if unforced_cp is not None and unforced_cp.shape[0]:
+        data = np.ascontiguousarray(unforced_cp.T).astype("<f4")
         unforced = ArrayPayload(dtype="float32", shape=list(data.shape), data=data.tobytes())
     return result, unforced
 
@@ -138,4 +185,12 @@ def unforced_array(payload: ArrayPayload) -> np.ndarray:
     return np.frombuffer(payload.data, dtype="<f4").reshape(payload.shape)
 
 
-__all__ = ["BaselineRef", "ResultContext", "build_result", "invalid_reasons", "unforced_array"]
+__all__ = [
+    "BaselineRef",
+    "ResultContext",
+    "WindowReport",
+    "build_result",
+    "invalid_reasons",
+    "report_from_frame",
+    "unforced_array",
+]

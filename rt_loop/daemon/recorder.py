@@ -1,4 +1,4 @@
-"""Per-evaluation traces: preallocated buffers filled per tick, written to HDF5 with the valves OFF.
+"""Per-evaluation traces: buffers the companion fills from the sample ring, written to HDF5.
 
 A trace file holds ``cp`` (16 x N float32), ``commands`` (4 x N uint8, the lines applied
 at the next sample), ``lateness_us`` (N float32) and ``aux`` (n_aux x N float32, in each
@@ -56,6 +56,25 @@ class TraceBuffer:
         if self.aux_volts.shape[1]:
             self.aux_volts[n] = aux_volts
         self.n = n + 1
+
+    def extend(
+        self,
+        cp: NDArray[np.float32],
+        commands: NDArray[np.uint8],
+        lateness_us: NDArray[np.float32],
+        aux_volts: NDArray[np.float32],
+    ) -> None:
+        """Copy many ticks at once (rows of the sample ring); what does not fit is ignored."""
+        n = self.n
+        take = min(cp.shape[0], self.capacity - n)
+        if take <= 0:
+            return
+        self.cp[n : n + take] = cp[:take]
+        self.commands[n : n + take] = commands[:take]
+        self.lateness_us[n : n + take] = lateness_us[:take]
+        if self.aux_volts.shape[1]:
+            self.aux_volts[n : n + take] = aux_volts[:take]
+        self.n = n + take
 
     def cp_channels_first(self) -> NDArray[np.float32]:
         """The recorded Cp as a C-ordered 16 x N array."""

@@ -76,6 +76,8 @@ class LoopServer:
         self.fd: int = int(self.socket.getsockopt(zmq.FD))
         """ZeroMQ's edge-triggered notification descriptor: select() on it, then check ``readable()``."""
         self.lease: Lease | None = None
+        self.envelopes: dict[bytes, tuple[bytes, ...]] = {}
+        """Frames a peer put between its identity and the payload (a REQ socket's empty delimiter)."""
         self.dropped_sends = 0
         self.received = 0
 
@@ -89,7 +91,11 @@ class LoopServer:
         return bool(self.socket.poll(timeout_ms, zmq.POLLIN))
 
     def receive(self) -> tuple[bytes, bytes] | None:
-        """(identity, payload) of the next message, or None if there is none or it has no payload frame."""
+        """(identity, payload) of the next message, or None if there is none or it has no payload frame.
+
+        The frames between the identity and the payload (a REQ peer's empty delimiter) are kept and
+        sent back in front of every message to that peer, so a REQ socket gets its replies.
+        """
         try:
             frames = self.socket.recv_multipart(zmq.NOBLOCK)
         except zmq.Again:
@@ -97,7 +103,13 @@ class LoopServer:
         self.received += 1
         if len(frames) < 2:
             return None
-        return frames[0], frames[-1]
+        identity = frames[0]
+        envelope = tuple(frames[1:-1])
+        if envelope:
+            self.envelopes[identity] = envelope
+        elif identity in self.envelopes:
+            del self.envelopes[identity]
+        return identity, frames[-1]
 
     def send(self, identity: bytes, message: BaseModel) -> bool:
         """Encode and send to one peer; False (and counted) when it cannot take it now."""
@@ -105,8 +117,9 @@ class LoopServer:
 
     def send_bytes(self, identity: bytes, payload: bytes) -> bool:
         """Send pre-encoded bytes to one peer without blocking."""
+        frames = (identity, *self.envelopes.get(identity, ()), payload)
         try:
-            self.socket.send_multipart((identity, payload), zmq.NOBLOCK, copy=len(payload) < 65536)
+            self.socket.send_multipart(frames, zmq.NOBLOCK, copy=len(payload) < 65536)
         except zmq.ZMQError:
             self.dropped_sends += 1
             return False

@@ -11,6 +11,29 @@ import os
 import re
 from pathlib import Path
 
+
+class StorageError(RuntimeError):
+    """A directory the loop must write to cannot be written: the message names it and what to do."""
+
+
+def check_writable(directory: Path, what: str, flag: str) -> None:
+    """Create ``directory`` if needed and write, fsync and delete a probe file in it; StorageError if not."""
+    directory = Path(directory)
+    probe = directory / f".probe-{os.getpid()}"
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        with open(probe, "wb") as handle:
+            handle.write(b"lgpc")
+            handle.flush()
+            os.fsync(handle.fileno())
+        probe.unlink()
+    except OSError as exc:
+        raise StorageError(
+            f"the {what} {directory} is not writable ({exc.strerror or exc}); fix its permissions or free "
+            f"space, or give another directory with {flag}"
+        ) from None
+
+
 _NAME = re.compile(r"^(\d{10})\.([A-Za-z0-9_.:@+-]{1,64})\.msgpack$")
 
 
@@ -108,4 +131,4 @@ class Spool:
             os.close(fd)
 
 
-__all__ = ["Spool"]
+__all__ = ["Spool", "StorageError", "check_writable"]

@@ -2,8 +2,8 @@
 
 Deadline k is ``t0 + k * period`` (absolute, so no drift); the loop sleeps until
 ``margin`` before it and spins the rest. A late tick runs at once (catch-up), so the
-sample count always equals the elapsed periods. Histograms are plain Python lists of
-counters (faster than numpy scalar indexing); recording allocates nothing they own.
+sample count always equals the elapsed periods. Histograms are numpy counters filled
+one value at a time or a chunk at a time (the companion's view of the sample ring).
 """
 
 from __future__ import annotations
@@ -12,6 +12,9 @@ import math
 import time
 from dataclasses import dataclass
 
+import numpy as np
+from numpy.typing import NDArray
+
 from protocol.results import TimingStats
 
 HISTOGRAM_BINS_US: int = 5000
@@ -19,12 +22,12 @@ HISTOGRAM_BINS_US: int = 5000
 
 
 class Histogram:
-    """Counts of durations in 1 us bins, with the exact maximum and the count."""
+    """Counts of durations in 1 us bins (numpy), with the exact maximum and the count."""
 
     __slots__ = ("bins", "count", "max_ns")
 
     def __init__(self, n_bins: int = HISTOGRAM_BINS_US) -> None:
-        self.bins: list[int] = [0] * n_bins
+        self.bins: NDArray[np.int64] = np.zeros(n_bins, dtype=np.int64)
         self.count = 0
         self.max_ns = 0
 
@@ -33,23 +36,31 @@ class Histogram:
         if ns < 0:
             ns = 0
         b = ns // 1000
-        bins = self.bins
-        if b >= len(bins):
-            b = len(bins) - 1
-        bins[b] += 1
+        last = self.bins.shape[0] - 1
+        self.bins[b if b < last else last] += 1
         self.count += 1
         if ns > self.max_ns:
             self.max_ns = ns
 
+    def record_many(self, ns: NDArray[np.int64]) -> None:
+        """Add many durations at once (the companion's per-chunk update)."""
+        if ns.shape[0] == 0:
+            return
+        n_bins = self.bins.shape[0]
+        index = np.clip(ns // 1000, 0, n_bins - 1)
+        self.bins += np.bincount(index, minlength=n_bins)[:n_bins]
+        self.count += int(ns.shape[0])
+        self.max_ns = max(self.max_ns, int(ns.max()))
+
     def reset(self) -> None:
-        """Zero every bin (at a window start, outside the tick path)."""
-        self.bins[:] = [0] * len(self.bins)
+        """Zero every bin."""
+        self.bins[:] = 0
         self.count = 0
         self.max_ns = 0
 
     def merge(self, other: Histogram) -> None:
         """Add ``other``'s counts into this histogram."""
-        self.bins[:] = [a + b for a, b in zip(self.bins, other.bins, strict=True)]
+        self.bins += other.bins
         self.count += other.count
         self.max_ns = max(self.max_ns, other.max_ns)
 
@@ -61,13 +72,11 @@ class Histogram:
         if self.count == 0:
             return 0.0
         rank = max(1, math.ceil(q * self.count - 1e-9))
-        running = 0
-        last = len(self.bins) - 1
-        for b, n in enumerate(self.bins):
-            running += n
-            if running >= rank:
-                return self.max_us if b == last else min(float(b + 1), self.max_us)
-        return self.max_us
+        b = int(np.searchsorted(np.cumsum(self.bins), rank))
+        last = self.bins.shape[0] - 1
+        if b >= last:
+            return self.max_us
+        return min(float(b + 1), self.max_us)
 
     @property
     def max_us(self) -> float:

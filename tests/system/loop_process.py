@@ -84,6 +84,10 @@ def loop_process(tmp_path: Path, *args: str, ready_timeout_s: float = 90.0) -> I
         str(spool),
         "--trace-dir",
         str(tmp_path / "traces"),
+        # a paced loop without SCHED_FIFO on a shared test machine misses deadlines; no test here
+        # checks the missed-deadline FAULT (the unit tests do), so it must not end a test's campaign
+        "--set",
+        "fault_missed_per_window=1000000000",
         *args,
     ]
     env = dict(os.environ, PYTHONUNBUFFERED="1")

@@ -69,7 +69,9 @@ def test___lease_lapse_at_the_companion___running_result_kept_queue_dropped(tmp_
             replies: list[str] = []
             while len(replies) < 4:
                 assert silent.poll(10_000), f"replies so far: {replies}"
-                replies.append(codec.decode_reply(silent.recv()).type)
+                reply = codec.decode_reply(silent.recv())
+                if not (reply.type == "heartbeat" and reply.id is None):  # heartbeats come when they come
+                    replies.append(reply.type)
             assert replies == ["welcome", "accepted", "accepted", "accepted"]
         finally:
             silent.close(linger=0)
@@ -91,7 +93,8 @@ def test___lease_lapse_at_the_companion___running_result_kept_queue_dropped(tmp_
             status = client.status()
             assert status.state == "IDLE" and status.unacked == [] and status.lease_holder == "next"
             counts = status.handle_count_by_type
-            assert counts["evaluate"] == 2 and counts["baseline"] == 1 and counts["loop_enqueue"] == 3
+            assert counts["evaluate"] == 2 and counts["baseline"] == 1
+            assert "frame" in status.tick_thread_op_max_us, "the tick thread applied the enqueue frames"
             client.bye()
 
 

@@ -98,7 +98,9 @@ def test___unpaced_loop___baseline_periodic_forcing_feedback_and_replay(tmp_path
 
 
 def test___paced_loop___reports_software_clock_timing(tmp_path: Path) -> None:
-    with loop_process(tmp_path) as loop, LoopClient("paced", timeout_s=30) as client:
+    # a shared test machine misses deadlines (no SCHED_FIFO here); what matters is that they are reported
+    settings = ["--set", "fault_missed_per_window=1000000"]
+    with loop_process(tmp_path, *settings) as loop, LoopClient("paced", timeout_s=30) as client:
         client.connect(loop.endpoint)
         assert client.hello().clock == "software"
         base_id = client.baseline(window_s=0.5, settle_s=0.1)

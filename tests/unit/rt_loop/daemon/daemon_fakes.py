@@ -1,4 +1,4 @@
-"""Fake DAQs and helpers for driving a LoopDaemon in-process (no socket, unpaced unless asked)."""
+"""Fake DAQs and helpers for driving a LoopDaemon in-process: its companion pumped here, no socket."""
 
 from __future__ import annotations
 
@@ -15,6 +15,7 @@ from protocol import codec
 from protocol.law import LawSpec
 from protocol.messages import Baseline, Evaluate, Hello, ResultMessage
 from protocol.rig import RigConfig
+from rt_loop.daemon.companion import Companion, ManualCompanion
 from rt_loop.daemon.config import LoopConfig
 from rt_loop.daemon.loop import LoopDaemon
 
@@ -101,17 +102,75 @@ def loop_config(tmp_path: Path, **overrides: Any) -> LoopConfig:
     return LoopConfig(**values)
 
 
-def make_daemon(tmp_path: Path, daq: Any = None, rig: RigConfig = RIG, **overrides: Any) -> LoopDaemon:
-    """A started daemon without a socket; ``outbox`` collects what it would send."""
+class InProcessLoop:
+    """A started LoopDaemon and its companion in this thread: ``run`` ticks, then pumps the companion.
+
+    Requests go to the companion's handler table (``handle_payload``); what it would send
+    collects in ``outbox``. Attributes not defined here are the tick thread's (``state``, ``phase``, ...).
+    """
+
+    def __init__(self, daemon: LoopDaemon) -> None:
+        self.daemon = daemon
+        handle = daemon.companion
+        assert isinstance(handle, ManualCompanion)
+        self.handle = handle
+        self.companion: Companion = handle.companion
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.daemon, name)
+
+    @property
+    def outbox(self) -> list[tuple[bytes, BaseModel | bytes]]:
+        """What the companion sent, in order."""
+        return self.companion.outbox
+
+    @property
+    def spool(self) -> Any:
+        """The companion's spool."""
+        return self.companion.spool
+
+    def pump(self) -> None:
+        """Let the companion take the tick thread's frames and samples."""
+        self.handle.pump()
+
+    def run(self, max_ticks: int | None = None) -> None:
+        """Tick (at most ``max_ticks``), then pump the companion."""
+        self.daemon.run(max_ticks)
+        self.pump()
+
+    def handle_payload(self, identity: bytes, payload: bytes) -> str:
+        """One request to the companion; abort and reset wait for the tick thread's answer."""
+        kind = self.companion.handle_payload(identity, payload)
+        for _ in range(10_000):
+            if not self.companion._awaiting:
+                break
+            self.daemon.run(max_ticks=1)
+            self.pump()
+        return kind
+
+    def status(self) -> Any:
+        """The companion's ``status`` reply."""
+        self.pump()
+        return self.companion.status()
+
+    def shutdown(self) -> None:
+        """Stop the daemon (the companion finishes its results)."""
+        self.daemon.shutdown()
+
+
+def make_daemon(tmp_path: Path, daq: Any = None, rig: RigConfig = RIG, **overrides: Any) -> InProcessLoop:
+    """A started daemon without a socket; ``outbox`` collects what its companion would send."""
     daq = daq if daq is not None else RecordingDaq()
-    daemon = LoopDaemon(loop_config(tmp_path, **overrides), rig, daq, serve=False)
+    daemon = LoopDaemon(loop_config(tmp_path, **overrides), rig, daq, front="manual")
     if isinstance(daq, RecordingDaq):
         daq.state_of = lambda: daemon.state.value
     daemon.start()
-    return daemon
+    loop = InProcessLoop(daemon)
+    loop.pump()
+    return loop
 
 
-def send(daemon: LoopDaemon, message: BaseModel, identity: bytes = b"client") -> BaseModel | bytes:
+def send(daemon: InProcessLoop, message: BaseModel, identity: bytes = b"client") -> BaseModel | bytes:
     """Hand one message to the daemon; return its (first) reply."""
     before = len(daemon.outbox)
     daemon.handle_payload(identity, codec.encode(message))
@@ -119,7 +178,7 @@ def send(daemon: LoopDaemon, message: BaseModel, identity: bytes = b"client") ->
     return daemon.outbox[before][1]
 
 
-def results(daemon: LoopDaemon) -> list[ResultMessage]:
+def results(daemon: InProcessLoop) -> list[ResultMessage]:
     """Every result the daemon has sent, decoded."""
     out = []
     for _, item in daemon.outbox:
@@ -130,7 +189,7 @@ def results(daemon: LoopDaemon) -> list[ResultMessage]:
     return out
 
 
-def run_until(daemon: LoopDaemon, predicate: Callable[[], bool], max_ticks: int = 20_000) -> None:
+def run_until(daemon: InProcessLoop, predicate: Callable[[], bool], max_ticks: int = 20_000) -> None:
     """Tick in chunks of 50 until ``predicate`` holds; fail after ``max_ticks``."""
     ran = 0
     while not predicate():
@@ -139,7 +198,7 @@ def run_until(daemon: LoopDaemon, predicate: Callable[[], bool], max_ticks: int 
         ran += 50
 
 
-def hello_and_baseline(daemon: LoopDaemon, window_s: float = 0.05) -> ResultMessage:
+def hello_and_baseline(daemon: InProcessLoop, window_s: float = 0.05) -> ResultMessage:
     """Take the lease and measure a baseline; return its result."""
     send(daemon, Hello(id=1, client_id="test"))
     send(daemon, Baseline(id=2, eval_id="base", window_s=window_s))
@@ -147,7 +206,7 @@ def hello_and_baseline(daemon: LoopDaemon, window_s: float = 0.05) -> ResultMess
     return results(daemon)[0]
 
 
-def evaluate(daemon: LoopDaemon, law: LawSpec, eval_id: str = "e1", **fields: Any) -> ResultMessage:
+def evaluate(daemon: InProcessLoop, law: LawSpec, eval_id: str = "e1", **fields: Any) -> ResultMessage:
     """Queue one law and tick until its result is sent."""
     reply = send(daemon, Evaluate(id=10, eval_id=eval_id, law=law, **fields))
     assert getattr(reply, "type", None) == "accepted", reply

@@ -1,4 +1,4 @@
-"""The companion in-process: admission from the loop's published state, frames to the loop, keep-warm."""
+"""The companion in-process: admission from the published state, frames to the loop, status, keep-warm."""
 
 from __future__ import annotations
 
@@ -25,11 +25,14 @@ from protocol.messages import (
     Hello,
     Rejected,
     Reply,
+    Status,
     StatusRequest,
     Welcome,
 )
 from rt_loop.daemon.companion import Companion, _child_setup
 from rt_loop.daemon.link import Link, link_pair
+from rt_loop.daemon.outcome import BaselineRef
+from rt_loop.daemon.ring import SampleRing
 from tests.unit.rt_loop.daemon.daemon_fakes import ALWAYS_ON, RIG, loop_config
 
 
@@ -40,7 +43,10 @@ class Harness:
         (loop_read, loop_write), (child_read, child_write) = link_pair()
         self.loop = Link(loop_read, loop_write)
         config = loop_config(tmp_path, endpoint="tcp://127.0.0.1:*", **overrides)
-        self.companion = Companion(config, RIG, Link(child_read, child_write), "loop-id", 2000, "unpaced")
+        ring = SampleRing(0, capacity=16)
+        self.companion = Companion(
+            config, RIG, Link(child_read, child_write), ring, ("loop-id", 2000, "unpaced")
+        )
         self.endpoint = self.companion.bind()
         self.thread = threading.Thread(target=self.companion.serve, daemon=True)
         self.thread.start()
@@ -83,8 +89,7 @@ class Harness:
             "enqueued_seq": 0,
             "current": None,
             "queued": [],
-            "baseline_id": None,
-            "baseline_reasons": [],
+            "op_max_us": {},
         }
         state.update(changes)
         self.loop.send("state", **state)
@@ -126,27 +131,25 @@ def test___admission___reads_the_published_state_plus_jobs_sent_since(harness: H
     harness.ask(Evaluate(id=3, eval_id="e1", law=ALWAYS_ON))
     full = harness.ask(Evaluate(id=4, eval_id="e2", law=ALWAYS_ON))
     assert isinstance(full, Rejected) and full.code is ErrorCode.QUEUE_FULL
-    harness.publish(state="EVALUATING", enqueued_seq=2, current=["e1", "law"], baseline_id="r1")
+    harness.companion.baseline = BaselineRef(result_id="r1", mean_cp=-0.2)  # b's result was built meanwhile
+    harness.publish(state="EVALUATING", enqueued_seq=2, current=[2, "e1", "law"])
     assert isinstance(harness.ask(Evaluate(id=5, eval_id="e2", law=ALWAYS_ON)), Accepted)
     duplicate = harness.ask(Evaluate(id=6, eval_id="e1", law=ALWAYS_ON))
     assert isinstance(duplicate, Rejected)
     assert duplicate.code in (ErrorCode.DUPLICATE_EVAL_ID, ErrorCode.QUEUE_FULL)
-    harness.publish(state="FAULT", fault_reason="injected", enqueued_seq=3, baseline_id="r1")
+    harness.publish(state="FAULT", fault_reason="injected", enqueued_seq=3)
     fault = harness.ask(Evaluate(id=7, eval_id="e3", law=ALWAYS_ON))
     assert isinstance(fault, Rejected) and fault.code is ErrorCode.FAULT and "injected" in fault.message
 
 
-def test___status___is_forwarded_with_the_companions_handling_figures(harness: Harness) -> None:
+def test___status___is_answered_here_with_the_handling_figures(harness: Harness) -> None:
     harness.ask(Hello(id=1, client_id="c"))
-    harness.client.send(codec.encode(StatusRequest(id=2)))
-    _lease, forward = harness.frames(2)
-    assert forward["kind"] == "forward" and codec.decode_request(forward["payload"]).type == "status"
-    assert forward["front_stats"]["hello"][2] == 1.0
-    harness.loop.send("send", identity=forward["identity"], payload=b"\x81\xa1v\x07")
-    relayed: list[bytes] = []
-    while b"\x81\xa1v\x07" not in relayed:
-        assert harness.client.poll(5000), f"relayed so far: {relayed}"
-        relayed.append(harness.client.recv())
+    status = harness.ask(StatusRequest(id=2))
+    assert isinstance(status, Status) and status.state == "IDLE" and status.lease_holder == "c"
+    assert status.handle_count_by_type["hello"] == 1 and status.messages_handled >= 1
+    assert [frame["kind"] for frame in harness.frames(1)] == ["lease"]
+    time.sleep(0.1)
+    assert harness.loop.receive() is None, "status needs nothing from the tick thread"
 
 
 def test___keep_warm___sends_nothing_to_anyone(tmp_path: Path) -> None:

@@ -54,7 +54,7 @@ def test___start___drives_lines_off_before_anything_else(tmp_path: Path) -> None
     daq.hardware_timed = False
     daq.n_analog = 16
     daq.late_samples = 0
-    daemon = LoopDaemon(loop_config(tmp_path), RIG, daq, serve=False)
+    daemon = LoopDaemon(loop_config(tmp_path), RIG, daq, front="manual")
     daemon.start()
     names = [c[0] for c in daq.mock_calls]
     assert names[:3] == ["start", "write", "safe_state"]
@@ -121,7 +121,7 @@ def test___valves___are_off_in_every_state_but_evaluating(tmp_path: Path) -> Non
     on_outside = [(s, lines) for s, lines in daq.writes if s != "EVALUATING" and any(lines)]
     # only the guard's last ON ticks right after a window ends (state already REST/IDLE)
     assert len(on_outside) <= 2 * GUARD_MIN_TICKS
-    assert all(not any(lines) for _, lines in daq.writes[-50:])
+    assert not any(daq.writes[-1][1])  # unpaced and idle the loop stops ticking once the lines are OFF
 
 
 def test___window_end___turns_lines_off_through_the_guard(tmp_path: Path) -> None:
@@ -400,7 +400,9 @@ def test___volts_helper___inverts_the_calibration() -> None:
 def test___systemd_notifications___ready_watchdog_while_healthy_stopping(tmp_path: Path) -> None:
     sent: list[str] = []
     daq = RecordingDaq()
-    daemon = LoopDaemon(loop_config(tmp_path), RIG, daq, serve=False, notify=sent.append, watchdog_s=0.02)
+    # paced (an idle unpaced loop does not tick); missed deadlines of a loaded machine must not mute it here
+    config = loop_config(tmp_path, paced=True, freeze_gc=False, watchdog_missed_per_s=1_000_000)
+    daemon = LoopDaemon(config, RIG, daq, front="manual", notify=sent.append, watchdog_s=0.02)
     daq.state_of = lambda: daemon.state.value
     daemon.start()
     assert sent == ["READY=1"]

@@ -1,4 +1,4 @@
-"""The daemon serving its own ROUTER socket (companion = false), driven tick by tick from DEALER sockets."""
+"""The daemon with its companion on a thread serving the ROUTER socket; DEALER sockets as clients."""
 
 from __future__ import annotations
 
@@ -27,6 +27,7 @@ from protocol.messages import (
     StatusRequest,
     Welcome,
 )
+from rt_loop.daemon.companion import Companion, CompanionThread
 from rt_loop.daemon.loop import LoopDaemon
 from rt_loop.daemon.states import LoopState
 from tests.unit.rt_loop.daemon.daemon_fakes import ALWAYS_ON, RIG, RecordingDaq, loop_config
@@ -54,10 +55,16 @@ def context() -> Iterator[Sockets]:
 
 
 def _daemon(tmp_path: Path, **overrides: Any) -> LoopDaemon:
-    config = loop_config(tmp_path, endpoint="tcp://127.0.0.1:*", companion=False, **overrides)
-    daemon = LoopDaemon(config, RIG, RecordingDaq())
+    config = loop_config(tmp_path, endpoint="tcp://127.0.0.1:*", **overrides)
+    daemon = LoopDaemon(config, RIG, RecordingDaq(), front="thread")
     daemon.start()
     return daemon
+
+
+def _companion(daemon: LoopDaemon) -> Companion:
+    handle = daemon.companion
+    assert isinstance(handle, CompanionThread)
+    return handle.companion
 
 
 @pytest.fixture
@@ -83,12 +90,11 @@ def _replies(
 ) -> list[Reply]:
     """Tick until ``want`` non-heartbeat messages arrived on ``socket`` (bounded); extras stay queued."""
     got = _BACKLOG.setdefault(id(socket), [])
-    ran = 0
+    deadline = time.monotonic() + 30.0
     while len(got) < want:
-        assert ran < max_ticks, f"only {len(got)} of {want} replies within {max_ticks} ticks"
+        assert time.monotonic() < deadline, f"only {len(got)} of {want} replies within 30 s"
         daemon.run(max_ticks=20)
-        ran += 20
-        while socket.poll(0):
+        while socket.poll(2):
             reply = codec.decode_reply(socket.recv_multipart()[-1])
             if not (isinstance(reply, HeartbeatReply) and reply.id is None):
                 got.append(reply)
@@ -170,9 +176,8 @@ def test___bad_input___gets_a_reply_and_the_loop_carries_on(
         assert isinstance(reply, Rejected) and reply.code is ErrorCode.NO_LEASE
     else:
         assert isinstance(reply, Error) and reply.code is code and reply.message
-    ticks = daemon.ticks_run
     assert isinstance(_ask(daemon, socket, codec.encode(Hello(id=9, client_id="ok"))), Welcome)
-    assert daemon.ticks_run > ticks and daemon.state is LoopState.IDLE
+    assert daemon.state is LoopState.IDLE and daemon.companion.thread.is_alive()  # type: ignore[union-attr]
 
 
 def test___lease_lapse___finishes_the_running_job_keeps_its_result_drops_the_queue(
@@ -189,14 +194,18 @@ def test___lease_lapse___finishes_the_running_job_keeps_its_result_drops_the_que
         while not (daemon.state is LoopState.EVALUATING and daemon.phase == "window"):
             daemon.run(max_ticks=50)
         lapse_by = time.monotonic() + 5.0
-        while daemon.server.lease is not None:  # type: ignore[union-attr]
+        while _companion(daemon).server.lease is not None:  # type: ignore[union-attr]
             assert time.monotonic() < lapse_by
             daemon.run(max_ticks=50)
         assert daemon.current is not None and daemon.current.eval_id == "e1" and not daemon.queue
         while daemon.state.value != "IDLE":
             daemon.run(max_ticks=500)
-        daemon.run(max_ticks=200)
-        assert daemon.state.value == "IDLE" and len(daemon.spool) == 2
+        spooled_by = time.monotonic() + 10.0
+        while len(_companion(daemon).spool) < 2:  # the companion thread builds and spools the result
+            assert time.monotonic() < spooled_by
+            daemon.run(max_ticks=200)
+            time.sleep(0.01)
+        assert daemon.state.value == "IDLE" and len(_companion(daemon).spool) == 2
         assert not daemon.daq.latch.any()  # type: ignore[attr-defined]
         second = _dealer(context, daemon)
         welcome = _ask(daemon, second, codec.encode(Hello(id=5, client_id="b")))
@@ -218,7 +227,7 @@ def test___heartbeats_with_the_session___keep_the_lease(daemon: LoopDaemon, cont
         reply = _ask(daemon, side, codec.encode(HeartbeatRequest(id="hb", session=welcome.session)))
         assert isinstance(reply, HeartbeatReply)
         time.sleep(0.05)
-    assert daemon.server.lease is not None and daemon.server.lease.client_id == "a"  # type: ignore[union-attr]
+    assert _companion(daemon).server.lease is not None and _companion(daemon).server.lease.client_id == "a"  # type: ignore[union-attr]
     wrong = _ask(daemon, side, codec.encode(HeartbeatRequest(id="x", session="forged")))
     assert isinstance(wrong, Rejected) and wrong.code is ErrorCode.LEASE_HELD
 
@@ -230,7 +239,7 @@ def test___same_client_id___takes_the_lease_back_at_once(daemon: LoopDaemon, con
     _replies(daemon, old)
     welcome = _ask(daemon, new, codec.encode(Hello(id=3, client_id="a")))
     assert isinstance(welcome, Welcome)
-    assert welcome.running == "b" or welcome.unacked
+    assert welcome.running == "b" or welcome.queued == ["b"] or welcome.unacked
     result = next(r for r in _replies(daemon, new) if isinstance(r, ResultMessage))
     assert result.eval_id == "b"
     law = _ask(

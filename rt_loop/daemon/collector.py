@@ -1,0 +1,135 @@
+"""The companion's side of the sample ring: timing over every tick, and each job's samples.
+
+Every few milliseconds the companion copies what is new in the ring (``RingReader``) and
+hands it here: lateness and compute of every tick go into the run histograms (``status``);
+the settle and window ticks of each job it knows go into that job's ``JobSamples`` (its
+trace, the unforced Cp of a baseline, the window's timing histograms, the plant diagnostics
+C_mu is computed from). All of it is numpy on whole chunks; nothing here runs per tick.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from protocol.constants import N_SENSORS
+from rt_loop.daemon.jobs import Job
+from rt_loop.daemon.recorder import TraceBuffer
+from rt_loop.daemon.ring import (
+    PHASE_NONE,
+    PHASE_WINDOW,
+    R_COMPUTE_NS,
+    R_JOB,
+    R_K,
+    R_LATENESS_NS,
+    Chunk,
+    RingArrays,
+    RingReader,
+)
+from rt_loop.daemon.timing import Histogram
+
+
+@dataclass
+class JobSamples:
+    """What the ring told about one job: trace rows, unforced Cp, window timing and diagnostics."""
+
+    job: Job
+    trace: TraceBuffer | None
+    unforced: NDArray[np.float32] | None
+    unforced_n: int = 0
+    lateness: Histogram = field(default_factory=Histogram)
+    compute: Histogram = field(default_factory=Histogram)
+    window_rows: int = 0
+    m_sum: float = 0.0
+    v3_sum: float = 0.0
+    lost: int = 0
+
+    def unforced_cp(self) -> NDArray[np.float32] | None:
+        """The baseline's first window rows of Cp (N x 16), or None."""
+        return None if self.unforced is None else self.unforced[: self.unforced_n]
+
+
+class SampleCollector:
+    """Reads the ring into run histograms and per-job samples (``watch`` a job before it starts)."""
+
+    def __init__(self, arrays: RingArrays, n_aux: int, aux_offset: int) -> None:
+        self.reader = RingReader(arrays)
+        self.n_aux = n_aux
+        self.aux_offset = aux_offset
+        self.run_lateness = Histogram()
+        self.run_compute = Histogram()
+        self.last_k = -1
+        self.jobs: dict[int, JobSamples] = {}
+
+    def watch(self, job: Job) -> None:
+        """Collect this job's samples once they appear (buffers allocated here, off the tick thread)."""
+        trace = TraceBuffer(job.settle_ticks + job.window_ticks, self.n_aux) if job.record_trace else None
+        unforced = np.zeros((job.unforced_ticks, N_SENSORS), dtype=np.float32) if job.unforced_ticks else None
+        self.jobs[job.seq] = JobSamples(job, trace, unforced)
+
+    def release(self, seq: int) -> JobSamples | None:
+        """Stop collecting for ``seq`` and return what was collected."""
+        return self.jobs.pop(seq, None)
+
+    def poll(self) -> int:
+        """Read everything new from the ring; the number of records read."""
+        total = 0
+        while True:
+            before = self.reader.lost
+            chunk = self.reader.read()
+            lost = self.reader.lost - before
+            if lost:
+                for samples in self.jobs.values():
+                    samples.lost += lost
+            if not len(chunk):
+                return total
+            total += len(chunk)
+            self._take(chunk)
+
+    def _take(self, chunk: Chunk) -> None:
+        ints = chunk.ints
+        self.run_lateness.record_many(ints[:, R_LATENESS_NS])
+        self.run_compute.record_many(ints[:, R_COMPUTE_NS])
+        self.last_k = int(ints[-1, R_K])
+        if not self.jobs:
+            return
+        running = ints[:, R_JOB] != 0
+        if not running.any():
+            return
+        for seq in np.unique(ints[running, R_JOB]):
+            samples = self.jobs.get(int(seq))
+            if samples is not None:
+                self._take_job(samples, chunk, ints[:, R_JOB] == seq)
+
+    def _take_job(self, samples: JobSamples, chunk: Chunk, rows: NDArray[np.bool_]) -> None:
+        ints = chunk.ints[rows]
+        floats = chunk.floats[rows]
+        phase = ints[:, 2]
+        if samples.trace is not None:
+            active = phase != PHASE_NONE
+            aux = floats[active, N_SENSORS + self.aux_offset : N_SENSORS + self.aux_offset + self.n_aux]
+            samples.trace.extend(
+                floats[active, :N_SENSORS],
+                chunk.lines[rows][active],
+                (ints[active, R_LATENESS_NS] * 1e-3).astype(np.float32),
+                aux,
+            )
+        window = phase == PHASE_WINDOW
+        if not window.any():
+            return
+        samples.lateness.record_many(ints[window, R_LATENESS_NS])
+        samples.compute.record_many(ints[window, R_COMPUTE_NS])
+        diag = chunk.diag[rows][window]
+        samples.m_sum += float(diag[:, 0].sum())
+        samples.v3_sum += float(diag[:, 1].sum())
+        samples.window_rows += int(window.sum())
+        if samples.unforced is not None and samples.unforced_n < samples.unforced.shape[0]:
+            cp = floats[window, :N_SENSORS]
+            take = min(cp.shape[0], samples.unforced.shape[0] - samples.unforced_n)
+            samples.unforced[samples.unforced_n : samples.unforced_n + take] = cp[:take]
+            samples.unforced_n += take
+
+
+__all__ = ["JobSamples", "SampleCollector"]
