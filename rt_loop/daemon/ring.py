@@ -122,9 +122,9 @@ class SampleRing:
         return self.arrays.capacity
 
     def free(self) -> int:
-        """Records the writer may add before it overwrites one the reader has not consumed."""
+        """Records the writer may add and the reader still trust (the slot being written is not)."""
         header = self.arrays.header
-        return self.capacity - int(header[H_WRITTEN] - header[H_READ])
+        return self.capacity - 1 - int(header[H_WRITTEN] - header[H_READ])
 
 
 def _release_fence_typer(typingctx: Any) -> Any:
@@ -262,7 +262,7 @@ class RingReader:
         a = self.arrays
         capacity = a.capacity
         written = int(a.header[H_WRITTEN])
-        start = max(self.position, written - capacity)
+        start = max(self.position, written - capacity + 1)
         self.lost += start - self.position
         stop = min(written, start + limit)
         index = np.arange(start, stop) % capacity
