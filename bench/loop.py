@@ -6,7 +6,10 @@ Run: python bench/loop.py --seconds S
 2. loop: ``python -m rt_loop loop --daq sim`` paced at 2 kHz for S seconds, evaluating the
    30-instruction law (a) back to back (queue kept two deep), each ``evaluate`` timed to its
    ``accepted`` and followed by a ``heartbeat`` round trip (the same path with next to no
-   handling); the loop's own histograms (every tick, every state) come back in ``status``.
+   handling); the loop's own histograms (every tick, every state) come back in ``status``,
+   with the longest operation of the tick thread besides the tick (``tick_thread_longest_op_us``);
+3. the same loop run again with a second process polling ``status`` at 200/s
+   (``status_poll_*``), against the window misses of run 2 (``no_poll_missed_per_1e6_ticks``).
 A busy process pinned to the other CPU loads the machine during both phases, so the floor and
 the loop see the same conditions. Prints ``figure: value`` lines.
 """
@@ -37,6 +40,24 @@ from rt_loop.law.compile import compile_law
 PERIOD_NS = 500_000
 MARGIN_NS = 100_000
 LOAD = "import os, sys\nos.sched_setaffinity(0, {int(sys.argv[1])})\nwhile True:\n    pass\n"
+STATUS_POLLER = """
+import sys, time, zmq
+from protocol import codec
+from protocol.messages import StatusRequest
+context = zmq.Context()
+socket = context.socket(zmq.DEALER)
+socket.setsockopt(zmq.LINGER, 0)
+socket.connect(sys.argv[1])
+payload = codec.encode(StatusRequest(id="poll"))
+period = 1.0 / float(sys.argv[2])
+next_at = time.monotonic()
+while True:
+    socket.send(payload)
+    if socket.poll(1000):
+        socket.recv()
+    next_at += period
+    time.sleep(max(0.0, next_at - time.monotonic()))
+"""
 
 
 def _figure(name: str, value: float | int) -> None:
@@ -51,7 +72,7 @@ def _start_load(cpu: int | None) -> subprocess.Popen[bytes] | None:
     return subprocess.Popen([sys.executable, "-c", LOAD, str(others[0])])
 
 
-def floor(seconds: float, cpu: int | None) -> None:
+def floor(seconds: float, cpu: int | None) -> dict[str, float]:
     """The empty clock loop, then the in-process handling figure, both as the loop would run."""
     report = apply_realtime(enabled=True, priority=80, cpu=cpu, mlock=False, timer_slack_ns=1)
     granted = report.granted
@@ -70,6 +91,11 @@ def floor(seconds: float, cpu: int | None) -> None:
     _figure("floor_lateness_p999_us", lateness.quantile_us(0.999))
     _figure("floor_lateness_max_us", lateness.max_us)
     _figure("floor_missed_per_1e6_ticks", stats.missed * 1e6 / max(stats.ticks, 1))
+    return {
+        "floor_missed_per_1e6_ticks": stats.missed * 1e6 / max(stats.ticks, 1),
+        "floor_lateness_max_us": lateness.max_us,
+        "floor_lateness_p999_us": lateness.quantile_us(0.999),
+    }
 
 
 def _fused_setup() -> tuple[tuple[Any, ...], Any, Any, np.ndarray]:
@@ -167,8 +193,12 @@ def loop(
     workdir: Path,
     settings: list[str] | None = None,
     client_priority: int = 50,
-) -> None:
-    """The paced loop with the simulated plant and law (a), kept busy for ``seconds``."""
+    poll_status_hz: float = 0.0,
+) -> dict[str, float]:
+    """The paced loop with the simulated plant and law (a), kept busy for ``seconds``; its figures.
+
+    With ``poll_status_hz`` a second process asks ``status`` that often during the run.
+    """
     ready = workdir / "ready"
     command = [
         sys.executable,
@@ -208,8 +238,16 @@ def loop(
                 raise SystemExit(f"loop exited {process.returncode}: {(workdir / 'loop.log').read_text()}")
             time.sleep(0.05)
         client_fifo = _client_realtime(client_priority)
+        endpoint = ready.read_text().strip()
+        poller = None
+        if poll_status_hz > 0:
+            root = str(Path(__file__).resolve().parent.parent)
+            poller = subprocess.Popen(
+                [sys.executable, "-c", STATUS_POLLER, endpoint, str(poll_status_hz)],
+                env=dict(os.environ, PYTHONPATH=root),
+            )
         with LoopClient("bench", timeout_s=30) as client:
-            client.connect(ready.read_text().strip())
+            client.connect(endpoint)
             client.hello()
             client.wait_result(client.baseline(window_s=1.0, settle_s=0.2), 60)
             law = law_a()
@@ -234,11 +272,31 @@ def loop(
                 client.ack(message.result_id)
             status = client.status()
             client.bye()
+        if poller is not None:
+            poller.kill()
+            poller.wait()
     finally:
         process.terminate()
         process.wait(30)
     every, window = status.run_timing, status.window_timing
     assert every is not None and window is not None
+    figures = {
+        "window_missed_per_1e6_ticks": window.missed_deadlines * 1e6 / max(window.ticks, 1),
+        "tick_thread_longest_op_us": status.tick_thread_longest_op_us,
+        "all_ticks_missed_per_1e6_ticks": every.missed_deadlines * 1e6 / max(every.ticks, 1),
+        "all_ticks_lateness_max_us": every.lateness_max_us,
+    }
+    if poll_status_hz > 0:
+        _figure("status_poll_hz", poll_status_hz)
+        _figure("status_poll_window_ticks", window.ticks)
+        _figure("status_poll_missed_per_1e6_ticks", figures["window_missed_per_1e6_ticks"])
+        _figure(
+            "status_poll_all_ticks_missed_per_1e6_ticks", every.missed_deadlines * 1e6 / max(every.ticks, 1)
+        )
+        _figure("status_poll_tick_thread_longest_op_us", status.tick_thread_longest_op_us)
+        _figure("status_poll_handle_status_p99_us", status.handle_p99_us_by_type.get("status", 0.0))
+        _figure("status_poll_count", status.handle_count_by_type.get("status", 0))
+        return figures
     _figure("loop_ticks", every.ticks)
     _figure("window_ticks", window.ticks)
     _figure("evaluations", len(results))
@@ -257,7 +315,11 @@ def loop(
     _figure("all_ticks_lateness_max_us", every.lateness_max_us)
     _figure("all_ticks_missed_per_1e6_ticks", every.missed_deadlines * 1e6 / max(every.ticks, 1))
     _figure("all_ticks_compute_p99_us", every.compute_p99_us)
-    _figure("chore_max_ms", status.chore_max_us / 1e3)
+    _figure("tick_thread_longest_op_us", status.tick_thread_longest_op_us)
+    for kind, value in sorted(status.tick_thread_op_max_us.items()):
+        _figure(f"tick_thread_op_{kind}_max_us", value)
+    # building, tracing and spooling a result: now the companion's, not the tick thread's
+    _figure("companion_chore_max_ms", status.chore_max_us / 1e3)
     _figure("accept_rtt_p50_ms", float(np.percentile(rtt_ms, 50)))
     _figure("accept_rtt_ms", float(np.percentile(rtt_ms, 99)))
     _figure("accept_rtt_max_ms", max(rtt_ms))
@@ -278,6 +340,7 @@ def loop(
     _figure("messages_handled", status.messages_handled)
     _figure("sched_fifo", int(status.realtime_granted))
     _figure("client_sched_fifo", int(client_fifo))
+    return figures
 
 
 def main() -> None:
@@ -286,6 +349,12 @@ def main() -> None:
     parser.add_argument("--cpu", type=int, default=None, help="CPU of the loop (default: the last)")
     parser.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="a LoopConfig key for the loop phase"
+    )
+    parser.add_argument(
+        "--poll-status-hz",
+        type=float,
+        default=200.0,
+        help="status polling rate of the third run's second client",
     )
     parser.add_argument(
         "--client-priority",
@@ -300,9 +369,30 @@ def main() -> None:
         _figure("seconds", args.seconds)
         _figure("cpu", -1 if cpu is None else cpu)
         _figure("load_process", int(load is not None))
-        floor(args.seconds, cpu)
+        floor_figures = floor(args.seconds, cpu)
         with tempfile.TemporaryDirectory(prefix="lgpc-bench-loop-") as workdir:
-            loop(args.seconds, cpu, Path(workdir), args.set, args.client_priority)
+            plain = loop(args.seconds, cpu, Path(workdir), args.set, args.client_priority)
+        with tempfile.TemporaryDirectory(prefix="lgpc-bench-loop-poll-") as workdir:
+            polled = loop(
+                args.seconds,
+                cpu,
+                Path(workdir),
+                args.set,
+                args.client_priority,
+                poll_status_hz=args.poll_status_hz,
+            )
+        _figure("no_poll_missed_per_1e6_ticks", plain["window_missed_per_1e6_ticks"])
+        no_poll = max(plain["window_missed_per_1e6_ticks"], 1e-9)
+        _figure("status_poll_over_no_poll_missed_ratio", polled["window_missed_per_1e6_ticks"] / no_poll)
+        all_missed = plain["all_ticks_missed_per_1e6_ticks"]
+        _figure(
+            "all_ticks_over_floor_missed_ratio",
+            all_missed / max(floor_figures["floor_missed_per_1e6_ticks"], 1e-9),
+        )
+        _figure(
+            "all_ticks_over_floor_lateness_max_ratio",
+            plain["all_ticks_lateness_max_us"] / max(floor_figures["floor_lateness_max_us"], 1e-9),
+        )
     finally:
         if load is not None:
             load.kill()

@@ -210,14 +210,15 @@ class Companion:
         )
         return self.server.endpoint
 
-    def _send(self, identity: bytes, message: BaseModel | bytes) -> None:
+    def _send(self, identity: bytes, message: BaseModel | bytes, *, unsolicited: bool = False) -> None:
+        """Reply (or, ``unsolicited``, notify: heartbeats, results, dropped jobs) without blocking."""
         server = self.server
         if server is None:
             self.outbox.append((identity, message))
         elif isinstance(message, bytes):
-            server.send_bytes(identity, message)
+            server.send_bytes(identity, message, unsolicited=unsolicited)
         else:
-            server.send(identity, message)
+            server.send(identity, message, unsolicited=unsolicited)
 
     def _holder(self) -> bytes | None:
         """Socket identity of the lease holder (without a socket: the last ``hello`` sender)."""
@@ -499,7 +500,7 @@ class Companion:
         self._send(identity, Accepted(id=request_id, eval_id=eval_id, queue_position=0, spooled=True))
         payload = self._payload_of(result_id)
         if payload is not None:
-            self._send(identity, payload)
+            self._send(identity, payload, unsolicited=True)
         return True
 
     def _payload_of(self, result_id: str) -> bytes | None:
@@ -678,7 +679,8 @@ class Companion:
             return None
         if lease is not None and now_ns >= self._next_heartbeat_ns:
             self._next_heartbeat_ns = now_ns + int(config.heartbeat_interval_s * 1e9)
-            server.send(lease.identity, HeartbeatReply(state=self.state.value, unacked=len(self._unacked())))
+            heartbeat = HeartbeatReply(state=self.state.value, unacked=len(self._unacked()))
+            server.send(lease.identity, heartbeat, unsolicited=True)
         return lease
 
     # ------------------------------------------------------------------ the tick thread's frames
@@ -741,6 +743,7 @@ class Companion:
                     message=frame["message"],
                     eval_id=frame["eval_id"],
                 ),
+                unsolicited=True,
             )
 
     def _reply(self, frame: dict[str, Any]) -> None:
@@ -834,7 +837,7 @@ class Companion:
         )
         holder = self._holder()
         if holder is not None:
-            self._send(holder, payload)
+            self._send(holder, payload, unsolicited=True)
 
     def _store(self, result_id: str, eval_id: str, payload: bytes) -> None:
         """Spool the result (fsync); if the spool cannot take it, keep it in memory and go to FAULT."""
@@ -1012,7 +1015,7 @@ class Companion:
             while self._resend:
                 payload = self._payload_of(self._resend.popleft())
                 if payload is not None:
-                    self._send(holder, payload)
+                    self._send(holder, payload, unsolicited=True)
         if self.unstored and now_ns >= self._retry_store_ns:
             self._retry_store_ns = now_ns + int(_RETRY_STORE_S * 1e9)
             self._retry_unstored()

@@ -446,7 +446,8 @@ class LoopDaemon:
                 if link.peer_gone:
                     self._companion_gone()
                 continue
-            n = min(room, _BLOCK_TICKS, max(1, self.phase_left))
+            # idle and closing the lines: one tick at a time, so the loop stops the tick they are OFF
+            n = 1 if self.current is None else min(room, _BLOCK_TICKS, max(1, self.phase_left))
             if stop_at is not None:
                 n = min(n, stop_at - self.ticks_run)
             if self.fused is not None and self.replay_cmds is None and not self.rest_watch and n > 1:

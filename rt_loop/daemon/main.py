@@ -150,7 +150,14 @@ def run_loop(args: argparse.Namespace) -> int:
     from rt_loop.daemon.companion import CompanionError
     from rt_loop.daemon.logs import configure_logging
     from rt_loop.daemon.loop import LoopDaemon
-    from rt_loop.daemon.spool import StorageError
+    from rt_loop.daemon.spool import StorageError, check_writable
+
+    try:
+        check_writable(config.spool_dir, "spool directory", "--spool-dir")
+        check_writable(config.trace_dir, "trace directory", "--trace-dir")
+    except StorageError as exc:
+        print(f"lgpc loop: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
 
     configure_logging(config.log_level)
     try:

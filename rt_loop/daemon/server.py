@@ -111,13 +111,20 @@ class LoopServer:
             del self.envelopes[identity]
         return identity, frames[-1]
 
-    def send(self, identity: bytes, message: BaseModel) -> bool:
+    def send(self, identity: bytes, message: BaseModel, *, unsolicited: bool = False) -> bool:
         """Encode and send to one peer; False (and counted) when it cannot take it now."""
-        return self.send_bytes(identity, encode(message))
+        return self.send_bytes(identity, encode(message), unsolicited=unsolicited)
 
-    def send_bytes(self, identity: bytes, payload: bytes) -> bool:
-        """Send pre-encoded bytes to one peer without blocking."""
-        frames = (identity, *self.envelopes.get(identity, ()), payload)
+    def send_bytes(self, identity: bytes, payload: bytes, *, unsolicited: bool = False) -> bool:
+        """Send pre-encoded bytes to one peer without blocking.
+
+        A REQ peer (one that sent an envelope) takes exactly one reply per request, so nothing
+        ``unsolicited`` (heartbeats, results, notices) is sent to it.
+        """
+        envelope = self.envelopes.get(identity, ())
+        if unsolicited and envelope:
+            return False
+        frames = (identity, *envelope, payload)
         try:
             self.socket.send_multipart(frames, zmq.NOBLOCK, copy=len(payload) < 65536)
         except zmq.ZMQError:

@@ -28,6 +28,7 @@ def _events(loop: LoopProcess) -> list[dict[str, Any]]:
 def _companion_pid(loop: LoopProcess) -> int:
     ready = next(e for e in _events(loop) if e["event"] == "loop_ready")
     assert isinstance(ready["companion_pid"], int), "the loop did not start a companion"
+    assert ready["daq_lines"] == [0, 0, 0, 0], "loop_ready reports the lines OFF"
     return int(ready["companion_pid"])
 
 
@@ -109,10 +110,13 @@ def test___companion_killed___loop_stops_with_valves_off_and_exit_1(tmp_path: Pa
         loop.process.wait(15)
         assert loop.process.returncode == 1
     events = _events(loop)
-    assert any(e["event"] == "companion_lost" for e in events)
+    lost = next(e for e in events if e["event"] == "companion_lost")
+    assert "was killed by SIGKILL" in lost["detail"] and "valves OFF" in lost["detail"]
     stopping = next(e for e in events if e["event"] == "loop_stopping")
     assert stopping["daq_lines"] == [0, 0, 0, 0]
+    assert stopping["signal"] is None and "companion lost: was killed by SIGKILL" in stopping["reason"]
     assert events[-1]["event"] == "loop_stopped"
+    assert "companion lost: was killed by SIGKILL" in loop.log()  # the one-line reason on stderr
 
 
 def test___loop_killed___companion_follows_and_frees_the_port(tmp_path: Path) -> None:

@@ -183,7 +183,7 @@ def test___bad_input___gets_a_reply_and_the_loop_carries_on(
 def test___lease_lapse___finishes_the_running_job_keeps_its_result_drops_the_queue(
     tmp_path: Path, context: Any
 ) -> None:
-    daemon = _daemon(tmp_path, lease_timeout_s=0.2, window_s=40.0)
+    daemon = _daemon(tmp_path, lease_timeout_s=1.0, window_s=40.0)
     try:
         first = _dealer(context, daemon)
         _ask(daemon, first, codec.encode(Hello(id=1, client_id="a")))
@@ -191,14 +191,18 @@ def test___lease_lapse___finishes_the_running_job_keeps_its_result_drops_the_que
         first.send(codec.encode(Evaluate(id=3, eval_id="e1", law=ALWAYS_ON)))
         first.send(codec.encode(Evaluate(id=4, eval_id="e2", law=ALWAYS_ON)))
         _replies(daemon, first, want=3)
+        window_by = time.monotonic() + 30.0
         while not (daemon.state is LoopState.EVALUATING and daemon.phase == "window"):
+            assert time.monotonic() < window_by, f"e1 not measuring within 30 s ({daemon.state})"
             daemon.run(max_ticks=50)
         lapse_by = time.monotonic() + 5.0
         while _companion(daemon).server.lease is not None:  # type: ignore[union-attr]
             assert time.monotonic() < lapse_by
             daemon.run(max_ticks=50)
         assert daemon.current is not None and daemon.current.eval_id == "e1" and not daemon.queue
+        idle_by = time.monotonic() + 60.0
         while daemon.state.value != "IDLE":
+            assert time.monotonic() < idle_by, "e1 did not finish within 60 s"
             daemon.run(max_ticks=500)
         spooled_by = time.monotonic() + 10.0
         while len(_companion(daemon).spool) < 2:  # the companion thread builds and spools the result
@@ -246,3 +250,42 @@ def test___same_client_id___takes_the_lease_back_at_once(daemon: LoopDaemon, con
         daemon, new, codec.encode(Evaluate(id=4, eval_id="e", law=LawSpec(instructions=[], inputs=["h1"])))
     )
     assert law.type == "accepted"
+
+
+def test___a_zmq_req_client___gets_each_reply_in_its_envelope(daemon: LoopDaemon, context: Any) -> None:
+    socket: zmq.Socket[Any] = context.context.socket(zmq.REQ)
+    socket.setsockopt(zmq.LINGER, 0)
+    socket.connect(daemon.endpoint)
+    context.open.append(socket)
+    for request, kind in ((Hello(id=1, client_id="req"), "welcome"), (StatusRequest(id=2), "status")):
+        socket.send(codec.encode(request))
+        deadline = time.monotonic() + 30.0
+        while not socket.poll(10):
+            assert time.monotonic() < deadline, f"no reply to {request.type} on a REQ socket"
+            daemon.run(max_ticks=20)
+        reply = codec.decode_reply(socket.recv())
+        assert reply.type == kind and reply.id == request.id
+
+
+def test___a_200000_row_law___is_refused_by_its_length_before_validation(
+    tmp_path: Path, context: Any
+) -> None:
+    loop = _daemon(tmp_path, max_message_bytes=1 << 23)
+    try:
+        socket = _dealer(context, loop)
+        rows = [[0, 0, 0, 1]] * 200_000
+        payload = codec.encode_map(
+            {
+                "v": 1,
+                "type": "evaluate",
+                "id": 7,
+                "eval_id": "huge",
+                "law": {"instructions": rows, "inputs": ["h1"]},
+            }
+        )
+        reply = _ask(loop, socket, payload)
+        assert isinstance(reply, Error) and reply.code is ErrorCode.INVALID_LAW and reply.id == 7
+        assert "200000 rows" in reply.message and "at most 256" in reply.message
+        assert isinstance(_ask(loop, socket, codec.encode(Hello(id=8, client_id="ok"))), Welcome)
+    finally:
+        loop.shutdown()

@@ -114,3 +114,31 @@ def test___nidaqmx_without_the_driver___exits_3_and_suggests_sim(
     )
     assert loop.returncode == EXIT_DAQ
     assert "--daq sim" in loop.stderr
+
+
+@pytest.mark.parametrize("flag", ["--spool-dir", "--trace-dir"])
+def test___unwritable_spool_or_trace_dir___exits_2_before_ready_naming_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], flag: str
+) -> None:
+    blocker = tmp_path / "plain-file"
+    blocker.write_text("a file, not a directory")
+    ready = tmp_path / "ready"
+    other = "--trace-dir" if flag == "--spool-dir" else "--spool-dir"
+    code = main(
+        [
+            "loop",
+            "--unpaced",
+            "--no-realtime",
+            "--endpoint",
+            "tcp://127.0.0.1:*",
+            flag,
+            str(blocker / "sub"),
+            other,
+            str(tmp_path / "ok"),
+            "--ready-file",
+            str(ready),
+        ]
+    )
+    assert code == EXIT_CONFIG and not ready.exists()
+    err = capsys.readouterr().err
+    assert f"{blocker / 'sub'} is not writable" in err and flag in err

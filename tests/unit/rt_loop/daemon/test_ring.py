@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from rt_loop.daemon.ring import (
@@ -84,10 +86,10 @@ def test___records_overwritten_during_the_copy___are_dropped() -> None:
         _write(ring, k)
     raced: list[int] = []
 
-    class WriterRacesTheCopy(np.ndarray):  # type: ignore[type-arg]
+    class WriterRacesTheCopy(np.ndarray):
         """The first copy out of the ring lets the writer add two records (as another process would)."""
 
-        def __getitem__(self, index: object) -> object:
+        def __getitem__(self, index: Any) -> Any:
             copied = np.ndarray.__getitem__(self, index)
             if not raced:
                 raced.append(1)
