@@ -769,11 +769,18 @@ class Companion:
 
     def _finish_ready(self) -> None:
         """Build, trace, spool and send every finished window whose samples have all been read."""
-        while self._finishing and self.collector.last_k >= self._finishing[0].last_k:
-            report = self._finishing.popleft()
-            start = time.perf_counter_ns()
-            self._finish(report)
-            self.chore_ns.record(time.perf_counter_ns() - start)
+        while self._finish_one():
+            pass
+
+    def _finish_one(self) -> bool:
+        """Build, trace, spool and send the oldest finished window if its samples are read; True if done."""
+        if not (self._finishing and self.collector.last_k >= self._finishing[0].last_k):
+            return False
+        report = self._finishing.popleft()
+        start = time.perf_counter_ns()
+        self._finish(report)
+        self.chore_ns.record(time.perf_counter_ns() - start)
+        return True
 
     def _finish(self, report: WindowReport) -> None:
         job = self.jobs.pop(report.seq, None)
@@ -933,20 +940,30 @@ class Companion:
         return bool(self.jobs) or bool(self._finishing) or self.collector.reader.behind > 0
 
     def pump(self) -> None:
-        """One pass: the tick thread's frames, the ring, finished results, the socket, housekeeping."""
+        """One pass: frames, requests, the ring, one finished result, requests again, housekeeping.
+
+        Requests are answered before and after the ring work and each result, so a result being
+        built (a few ms: trace, fsync) delays an ``accepted`` by at most one result.
+        """
         self._drain_link()
+        self._serve_requests()
         self.collector.poll()
         self._drain_link()
-        self._finish_ready()
-        server = self.server
-        if server is not None:
-            while server.readable():
-                received = server.receive()
-                if received is not None:
-                    self.handle_payload(*received)
-                self._drain_link()
+        while self._finish_one():
+            self._serve_requests()
+        self._serve_requests()
         self._housekeeping(time.perf_counter_ns())
         self.to_loop.flush()
+
+    def _serve_requests(self) -> None:
+        server = self.server
+        if server is None:
+            return
+        while server.readable():
+            received = server.receive()
+            if received is not None:
+                self.handle_payload(*received)
+            self._drain_link()
 
     def _drain_link(self) -> None:
         while True:
@@ -968,7 +985,7 @@ class Companion:
                 timeout = _POLL_BUSY_MS if self.busy() else _POLL_IDLE_MS
                 if warm_every_ns:
                     timeout = max(1, min(timeout, warm_every_ns // 1_000_000))
-                if not poller.poll(timeout) and warm_every_ns and not self.busy():
+                if not poller.poll(timeout) and warm_every_ns:
                     now = time.perf_counter_ns()
                     if now - self._last_handled_ns >= warm_every_ns:
                         self._keep_warm()

@@ -165,6 +165,7 @@ class LoopDaemon:
         # housekeeping
         self._stop_signal: int | None = None
         self._next_housekeeping = 0
+        self._collect_due = False
         self._watchdog_period_ns = int(min(1.0, watchdog_s / 2 if watchdog_s else 1.0) * 1e9)
         self._next_watchdog_ns = 0
         self._missed_at_last_ping = 0
@@ -413,6 +414,9 @@ class LoopDaemon:
                     self._next_housekeeping = self.ticks_run + 1
             if self._mirror_dirty and deadline + period - pc() > slack:
                 self._timed("state", self._publish_state)
+            elif self._collect_due and not self.in_window and deadline + period - pc() > slack:
+                self._collect_due = False
+                self._timed("gc", collect_between_evaluations)
             _ = daq
 
     def _run_unpaced(self, max_ticks: int | None) -> None:
@@ -787,8 +791,7 @@ class LoopDaemon:
             self._begin_rest(f"{job.eval_id} done")
         else:
             self._idle(f"{job.eval_id} done")
-        if self.clock != "unpaced":
-            collect_between_evaluations()
+        self._collect_due = self.clock != "unpaced"
 
     def _enter_fault(self, reason: str) -> None:
         """Valves OFF at once (not through the guard), drop the queue, keep any window measured so far."""

@@ -115,8 +115,8 @@ def freeze_gc(report: RealtimeReport) -> None:
 
 
 def collect_between_evaluations() -> None:
-    """A young-generation collection while valves are OFF (the only time the loop collects)."""
-    gc.collect(1)
+    """The youngest generation, between evaluations, in a tick's slack (the only time the loop collects)."""
+    gc.collect(0)
 
 
 __all__ = [
