@@ -142,7 +142,6 @@ def paced_run(
                 paced=True,
                 realtime=False,
                 freeze_gc=False,
-                companion=True,
                 endpoint="tcp://127.0.0.1:*",
                 rest_s=0.0,
                 settle_s=settle_s,

@@ -37,7 +37,8 @@ def configure_logging(level: str = "info", json: bool | None = None) -> None:
         json = not sys.stdout.isatty()
     structlog.configure(
         **structlog_settings(level, json),
-        logger_factory=structlog.PrintLoggerFactory(file=sys.stdout),
+        # one write per line (print() writes the newline apart): the loop and its companion share stdout
+        logger_factory=structlog.WriteLoggerFactory(file=sys.stdout),
         cache_logger_on_first_use=True,
     )
     _configured = True

@@ -11,7 +11,6 @@ from bench.daqmx_watchdog import paced_run
 pytestmark = pytest.mark.system
 
 
-@pytest.mark.xfail(reason="passes once loop v2 moves _finalise off the tick thread", strict=False)
 def test___50_paced_traced_evaluations_on_timed_daqmx___watchdog_never_expires(tmp_path: Path) -> None:
     run = paced_run(tmp_path, evaluations=50, window_s=0.05, settle_s=0.01, stop_at_first_expiry=True)
     assert run.watchdog_expiries == 0, (

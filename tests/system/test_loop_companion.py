@@ -28,6 +28,7 @@ def _events(loop: LoopProcess) -> list[dict[str, Any]]:
 def _companion_pid(loop: LoopProcess) -> int:
     ready = next(e for e in _events(loop) if e["event"] == "loop_ready")
     assert isinstance(ready["companion_pid"], int), "the loop did not start a companion"
+    assert ready["daq_lines"] == [0, 0, 0, 0], "loop_ready reports the lines OFF"
     return int(ready["companion_pid"])
 
 
@@ -69,7 +70,9 @@ def test___lease_lapse_at_the_companion___running_result_kept_queue_dropped(tmp_
             replies: list[str] = []
             while len(replies) < 4:
                 assert silent.poll(10_000), f"replies so far: {replies}"
-                replies.append(codec.decode_reply(silent.recv()).type)
+                reply = codec.decode_reply(silent.recv())
+                if not (reply.type == "heartbeat" and reply.id is None):  # heartbeats come when they come
+                    replies.append(reply.type)
             assert replies == ["welcome", "accepted", "accepted", "accepted"]
         finally:
             silent.close(linger=0)
@@ -91,7 +94,8 @@ def test___lease_lapse_at_the_companion___running_result_kept_queue_dropped(tmp_
             status = client.status()
             assert status.state == "IDLE" and status.unacked == [] and status.lease_holder == "next"
             counts = status.handle_count_by_type
-            assert counts["evaluate"] == 2 and counts["baseline"] == 1 and counts["loop_enqueue"] == 3
+            assert counts["evaluate"] == 2 and counts["baseline"] == 1
+            assert "frame" in status.tick_thread_op_max_us, "the tick thread applied the enqueue frames"
             client.bye()
 
 
@@ -106,10 +110,13 @@ def test___companion_killed___loop_stops_with_valves_off_and_exit_1(tmp_path: Pa
         loop.process.wait(15)
         assert loop.process.returncode == 1
     events = _events(loop)
-    assert any(e["event"] == "companion_lost" for e in events)
+    lost = next(e for e in events if e["event"] == "companion_lost")
+    assert "was killed by SIGKILL" in lost["detail"] and "valves OFF" in lost["detail"]
     stopping = next(e for e in events if e["event"] == "loop_stopping")
     assert stopping["daq_lines"] == [0, 0, 0, 0]
+    assert stopping["signal"] is None and "companion lost: was killed by SIGKILL" in stopping["reason"]
     assert events[-1]["event"] == "loop_stopped"
+    assert "companion lost: was killed by SIGKILL" in loop.log()  # the one-line reason on stderr
 
 
 def test___loop_killed___companion_follows_and_frees_the_port(tmp_path: Path) -> None:

@@ -293,12 +293,6 @@ def test___lease___another_client_is_refused_until_bye(loop: LoopProcess, client
     assert client.hello(CLIENT_ID)["type"] == "welcome"
 
 
-EXACTLY_ONCE = pytest.mark.xfail(
-    reason="passes once the loop implements the exactly-once messages (issue 11, with loop v2)", strict=False
-)
-
-
-@EXACTLY_ONCE
 def test___result_not_acked___forget_drops_it_from_the_spool(client: ProtocolClient) -> None:
     _baseline(client, "pc-base-forget")
     assert client.evaluate("pc-forget", law=PERIODIC)["type"] == "accepted"
@@ -311,7 +305,6 @@ def test___result_not_acked___forget_drops_it_from_the_spool(client: ProtocolCli
     assert kept["result_id"] not in client.request("status")["unacked"]
 
 
-@EXACTLY_ONCE
 def test___eval_id_resent_while_its_result_is_spooled___spooled_result_again_not_a_new_run(
     client: ProtocolClient,
 ) -> None:

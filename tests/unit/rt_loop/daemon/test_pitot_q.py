@@ -7,13 +7,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 from numpy.typing import NDArray
-from tests.unit.rt_loop.daemon.daemon_fakes import evaluate, hello_and_baseline, make_daemon
 
 from hw_drivers.sim_daq import SimulatedDaq
 from protocol.law import LawSpec
 from protocol.rig import QSource, RigConfig, SensorChannel
 from rt_loop.law.compile import OFF_LAW, compile_law
 from rt_loop.law.kernel import new_state, reset_accumulators, set_calibration, set_pitot, tick, window_stats
+from tests.unit.rt_loop.daemon.daemon_fakes import evaluate, hello_and_baseline, make_daemon
 
 PITOT = SensorChannel(physical_channel="Dev1/ai20", gain_pa_per_v=40.0, offset_v=0.1, wind_off_zero_v=0.02)
 PITOT_RIG = RigConfig(q=QSource(kind="pitot", pitot=PITOT))
