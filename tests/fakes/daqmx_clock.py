@@ -13,7 +13,9 @@ return at once and follow ``wait_script``. With ``timed=True`` it behaves like t
   every write), whether or not anyone looks. From then on the lines are OFF (``lines``), every
   DO write fails with -200678 and ``reset_timer`` with -200644, until the watchdog's expiration
   is cleared, which NidaqmxDaq does only in ``start`` (the DAQ closed and started again).
-  ``watchdog_expiries`` lists the gap (ns) that expired each one.
+  ``watchdog_expiries`` counts them; each ``timers[i].expiries`` lists the gaps (ns);
+- the objects a 2 kHz loop calls every tick (AI reader, DO writer, watchdog) are plain classes
+  with nidaqmx's signatures instead of autospec mocks (which cost about 100 us a call).
 """
 
 from __future__ import annotations
@@ -180,10 +182,11 @@ class WatchdogTimer:
 
 
 class FakeDaqmx:
-    """nidaqmx without a driver: every object an autospec of the real class, every call logged.
+    """nidaqmx without a driver: objects are autospecs of the real classes, every call logged.
 
     ``timed=True`` adds the sample clock and the watchdog on ``now_ns`` (see the module docstring);
-    ``sample_volts`` (if set) is what every analog channel reads.
+    ``sample_volts`` (if set) is what every analog channel reads; ``log_events = False`` stops
+    the event log growing in long runs.
     """
 
     def __init__(
