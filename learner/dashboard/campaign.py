@@ -284,12 +284,14 @@ class CampaignReader:
         )
 
     def _exact(self, law_hash: str, effective_json: str) -> str:
-        """The exact expression of a law the campaign has not rendered yet (cheap: no sympy)."""
+        """A law the campaign has not rendered yet, as its exact form with rounded constants (no sympy,
+        so it costs microseconds; shared sub-expressions are named ``t1``, ...)."""
         if law_hash not in self._expressions:
-            from learner.lgp.expression import exact_expression
+            from learner.lgp.expression import simplified_expression
             from protocol.law import LawSpec
 
-            self._expressions[law_hash] = exact_expression(LawSpec.model_validate_json(effective_json))
+            law = LawSpec.model_validate_json(effective_json)
+            self._expressions[law_hash] = simplified_expression(law, sympy_max_nodes=0)
         return self._expressions[law_hash]
 
 

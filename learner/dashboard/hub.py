@@ -15,7 +15,7 @@ from learner.dashboard.campaign import CampaignReader
 from learner.dashboard.loops import LoopWatcher
 from learner.dashboard.views import current_evaluation, lateness_histogram
 
-STORE_POLL_S = 0.2
+STORE_POLL_S = 0.1
 """Interval between two looks at the store (a change reaches the page within about this plus a frame)."""
 
 

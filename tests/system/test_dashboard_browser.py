@@ -11,6 +11,7 @@ import os
 import shutil
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -25,7 +26,7 @@ DOCS_SCREENSHOT = Path(__file__).resolve().parents[2] / "docs" / "dashboard.png"
 
 
 @pytest.fixture(scope="module")
-def browser() -> Iterator[object]:
+def browser() -> Iterator[Any]:
     with chromium() as running:
         yield running
 
@@ -44,23 +45,18 @@ def finished_store(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-def click_a_point(page) -> None:  # type: ignore[no-untyped-def]
-    """Click a point of the J plot (Plotly picks the nearest one) until the law detail opens; the plot
-    redraws while the campaign runs, so a point may move between locating and clicking it."""
-    for _ in range(10):
-        box = page.locator("#j-plot .points path").last.bounding_box()
-        page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
-        try:
-            page.wait_for_function("window.lgpc.detailShown !== null", timeout=3_000)
-            return
-        except Exception as exc:
-            if "Timeout" not in type(exc).__name__:
-                raise
-    raise AssertionError("clicking the J plot never opened a law's detail")
+def click_a_point(page) -> int:  # type: ignore[no-untyped-def]
+    """Click the latest point of the J plot; return the evaluation whose detail opened (while a campaign
+    runs the axes may rescale between locating and clicking, so that may be a neighbour)."""
+    page.evaluate("window.lgpc.detailShown = null")
+    point = page.evaluate("window.lgpc.pointAt(-1)")
+    page.mouse.click(point["x"], point["y"])
+    page.wait_for_function("window.lgpc.detailShown !== null", timeout=30_000)
+    return int(page.evaluate("window.lgpc.detailShown"))
 
 
 def test___finished_campaign___page_loads_without_console_errors_and_shows_every_point(
-    browser, finished_store: Path, tmp_path: Path
+    browser: Any, finished_store: Path, tmp_path: Path
 ) -> None:
     with dashboard(finished_store, folder=tmp_path) as running:
         page = browser.new_page(viewport={"width": 1400, "height": 1200})
@@ -77,13 +73,16 @@ def test___finished_campaign___page_loads_without_console_errors_and_shows_every
         page.click("#best-laws tbody tr")
         page.wait_for_function("window.lgpc.detailShown !== null", timeout=30_000)
         assert page.inner_text("#detail-expression").startswith("H(")
+        latest = page.evaluate("window.lgpc.pointAt(-1)")["idx"]
+        assert click_a_point(page) == latest
+        assert f"evaluation {latest}:" in page.inner_text("#detail-note")
         page.close()
         assert errors.messages == []
     assert running.process.returncode == 0
 
 
 def test___live_campaign___j_plot_gains_points_and_the_loop_panel_shows_its_state(
-    browser, tmp_path: Path
+    browser: Any, tmp_path: Path
 ) -> None:
     with (
         live_campaign(tmp_path) as campaign,

@@ -7,7 +7,7 @@ const MARGIN = { l: 50, r: 15, t: 10, b: 40 };
 const LINE_NAMES = ["top", "bottom", "left", "right"];
 const state = { evaluations: [], campaign: null, current: null, loops: [], control: false };
 // For tests and bench/dashboard.py: points drawn and when each appeared (ms since the epoch).
-window.lgpc = { points: 0, drawnAt: {}, events: 0, loopsSeen: 0, detailShown: null };
+window.lgpc = { points: 0, drawnAt: {}, events: 0, loopsSeen: 0, detailShown: null, drawMs: { j: [], campaign: [], current: [], loops: [] } };
 
 function withToken(path) {
   return TOKEN ? `${path}${path.includes("?") ? "&" : "?"}token=${encodeURIComponent(TOKEN)}` : path;
@@ -37,40 +37,20 @@ function layout(extra) {
 
 // ----- the campaign: J of every evaluation and the best of each generation ------------------
 
+let jPlot = null;
+
 function drawJ() {
   const laws = state.evaluations.filter((e) => e.kind === "law" && e.j !== null);
-  const valid = laws.filter((e) => e.valid);
-  const invalid = laws.filter((e) => !e.valid);
   const generations = ((state.campaign && state.campaign.generations) || []).filter((g) => g.ranked && g.best_cost !== null);
-  const traces = [
-    {
-      x: valid.map((e) => e.idx), y: valid.map((e) => e.j), customdata: valid.map((e) => e.idx),
-      text: valid.map((e) => `evaluation ${e.idx}, generation ${e.generation}, ${e.purpose}`),
-      mode: "markers", type: "scatter", name: "J of an evaluation",
-      marker: { size: 5, color: valid.map((e) => e.generation), colorscale: "Viridis", opacity: 0.8 },
-      hovertemplate: "%{text}<br>J = %{y:.4f}<extra></extra>",
-    },
-    {
-      x: invalid.map((e) => e.idx), y: invalid.map((e) => e.j), customdata: invalid.map((e) => e.idx),
-      mode: "markers", type: "scatter", name: "invalid (re-run)", marker: { symbol: "x", size: 6, color: "#9ca3af" },
-    },
-    {
-      x: generations.map((g) => g.n_evaluations - 1), y: generations.map((g) => g.best_cost),
-      text: generations.map((g) => `best of generation ${g.generation}`),
-      mode: "lines+markers", type: "scatter", name: "best of each generation",
-      line: { shape: "hv", color: "#dc2626", width: 2 }, marker: { size: 7, color: "#dc2626" },
-      hovertemplate: "%{text}<br>J = %{y:.4f}<extra></extra>",
-    },
-  ];
-  const drawn = Plotly.react("j-plot", traces, layout({
-    xaxis: { title: { text: "evaluation" } }, yaxis: { title: { text: "J" } },
-    legend: { orientation: "h", y: 1.12 }, margin: { l: 55, r: 15, t: 30, b: 40 },
-  }), PLOT_CONFIG);
-  return drawn.then(() => {
-    const now = Date.now();
-    for (const e of laws) if (!(e.idx in window.lgpc.drawnAt)) window.lgpc.drawnAt[e.idx] = now;
-    window.lgpc.points = laws.length;
-  });
+  jPlot.draw(
+    laws.map((e) => ({ idx: e.idx, j: e.j, generation: e.generation, valid: e.valid,
+      text: `evaluation ${e.idx}, generation ${e.generation}, ${e.purpose}` })),
+    generations.map((g) => ({ x: g.n_evaluations - 1, y: g.best_cost })),
+  );
+  const now = Date.now();
+  for (const e of laws) if (!(e.idx in window.lgpc.drawnAt)) window.lgpc.drawnAt[e.idx] = now;
+  window.lgpc.points = laws.length;
+  return Promise.resolve();
 }
 
 function drawCampaign() {
@@ -87,7 +67,7 @@ function drawCampaign() {
   for (const line of [
     status,
     `${c.evaluations} evaluations in ${duration(c.elapsed_s)}`,
-    `${c.evals_per_min === null ? "-" : c.evals_per_min.toFixed(1)} evaluations per minute`,
+    `${fmt(c.evals_per_min, 1)} evaluations per minute`,
     `estimated time left: ${c.stopped ? "none (stopped)" : duration(c.eta_s)}`,
   ]) progress.append(node("div", line));
   const stopping = document.getElementById("stopping");
@@ -179,13 +159,11 @@ async function drawLoops() {
     const h = view.lateness;
     if (h && card.latenessIdx !== h.idx) {
       card.latenessIdx = h.idx;
-      await Plotly.react(card.lateness, [{ x: h.labels_us, y: h.counts, type: "bar", marker: { color: "#2563eb" } }],
-        layout({ xaxis: { title: { text: "tick lateness (us)" }, type: "category" }, yaxis: { title: { text: "ticks" }, type: "log" } }),
-        PLOT_CONFIG);
-      card.latenessNote.textContent = `lateness histogram of the last traced window (evaluation ${h.idx}, ${h.ticks} ticks, ${h.clock} clock, max ${fmt(h.max_us, 1)} us), from the loop's trace file`;
+      bars(card.lateness, h.labels_us, h.counts, h.counts.map(String), "#2563eb", true);
+      card.latenessNote.textContent = `tick lateness (us, ticks per bin on a log scale) of the last traced window (evaluation ${h.idx}, ${h.ticks} ticks, ${h.clock} clock, max ${fmt(h.max_us, 1)} us), from the loop's trace file`;
     } else if (!h) {
       card.latenessIdx = null;
-      Plotly.purge(card.lateness);
+      card.lateness.replaceChildren();
       card.latenessNote.textContent = "no per-tick lateness: the last window's trace file is not on this machine; percentiles above";
     }
   }
@@ -205,46 +183,119 @@ async function control(k, action, message) {
 
 // ----- the current evaluation -----------------------------------------------------------------
 
+// The heat map, duty bars and lateness histogram are plain SVG/HTML: they change with every
+// evaluation, and a Plotly redraw of each would cost the J plot its time on a loaded machine.
+const SVG = "http://www.w3.org/2000/svg";
+let commandsShown = null;
+
+function svg(tag, attrs, text) {
+  const element = document.createElementNS(SVG, tag);
+  for (const [key, value] of Object.entries(attrs)) element.setAttribute(key, value);
+  if (text !== undefined) element.textContent = text;
+  return element;
+}
+
+function diverging(t) {
+  // 0 -> red (low Cp, strong suction), 0.5 -> light grey, 1 -> blue.
+  const low = [178, 24, 43], mid = [240, 240, 240], high = [33, 102, 172];
+  const [a, b, u] = t < 0.5 ? [low, mid, t / 0.5] : [mid, high, (t - 0.5) / 0.5];
+  return `rgb(${a.map((v, i) => Math.round(v + (b[i] - v) * u)).join(",")})`;
+}
+
+function drawTaps(taps, values) {
+  const finite = values.filter((v) => v !== null && v !== undefined);
+  const lo = Math.min(...finite), hi = Math.max(...finite);
+  const W = 300, H = 220, pad = 30, sx = (W - 2 * pad - 60), sy = H - 2 * pad;
+  const x = (y) => pad + (0.5 - y) * sx;  // seen from behind the body: +y (left) drawn on the left
+  const z = (v) => H - pad - v * sy;
+  const root = svg("svg", { viewBox: `0 0 ${W} ${H}`, width: "100%", height: "100%", id: "taps-svg" });
+  root.append(svg("rect", { x: x(0.5), y: z(1), width: sx, height: sy, fill: "none", stroke: "#6b7280" }));
+  taps.forEach((tap, i) => {
+    const v = values[i] ?? null;
+    const t = v === null || hi === lo ? 0.5 : (v - lo) / (hi - lo);
+    const cell = svg("rect", { x: x(tap.y) - 13, y: z(tap.z) - 11, width: 26, height: 22, rx: 3,
+      fill: v === null ? "#9ca3af" : diverging(t), "data-tap": tap.name });
+    cell.append(svg("title", {}, `${tap.name}: mean Cp ${v === null ? "NaN" : v.toFixed(4)}`));
+    root.append(cell, svg("text", { x: x(tap.y), y: z(tap.z) + 4, "text-anchor": "middle", "font-size": 9 }, tap.name));
+  });
+  root.append(svg("text", { x: pad + sx / 2, y: H - 8, "text-anchor": "middle", "font-size": 10 }, "the base from behind: y/W +0.5 (left) .. -0.5"));
+  const lx = W - 45;
+  for (let k = 0; k < 20; k++) {
+    root.append(svg("rect", { x: lx, y: z(1) + (k * sy) / 20, width: 12, height: sy / 20 + 0.5, fill: diverging(1 - k / 19) }));
+  }
+  root.append(svg("text", { x: lx + 15, y: z(1) + 8, "font-size": 9 }, finite.length ? hi.toFixed(3) : "-"));
+  root.append(svg("text", { x: lx + 15, y: z(0), "font-size": 9 }, finite.length ? lo.toFixed(3) : "-"));
+  root.append(svg("text", { x: lx - 4, y: z(1) - 6, "font-size": 9 }, "mean Cp"));
+  document.getElementById("taps-plot").replaceChildren(root);
+}
+
+function bars(holder, labels, values, texts, color, log, titles) {
+  const max = Math.max(1e-12, ...values.map((v) => (log ? Math.log10(1 + v) : v)));
+  holder.replaceChildren(...labels.map((label, i) => {
+    const value = values[i];
+    const height = log ? Math.log10(1 + value) / max : value;
+    const column = node("div", null, "column");
+    const bar = node("div", null, "fill");
+    bar.style.height = `${Math.round(100 * Math.min(1, Math.max(0, height)))}%`;
+    bar.style.background = color;
+    const box = node("div", null, "box");
+    box.append(bar);
+    column.append(node("div", texts[i], "value"), box, node("div", label, "label"));
+    if (titles) column.title = titles[i];
+    return column;
+  }));
+}
+
+function drawDuty(lines, duty, switches) {
+  bars(document.getElementById("duty-plot"), lines, duty, duty.map((d) => fmt(d, 3)), "#16a34a", false,
+    duty.map((d, e) => `${lines[e]}: duty ${fmt(d, 3)}, ${switches[e]} switches in the window`));
+}
+
+const LINE_COLORS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728"];
+
+function drawCommands(cmd, lines) {
+  const W = 600, H = 130, left = 50, right = 10, top = 6, row = 24;
+  const t0 = cmd.t_ms[0], t1 = cmd.t_ms[cmd.t_ms.length - 1];
+  const x = (t) => left + ((t - t0) / Math.max(1e-9, t1 - t0)) * (W - left - right);
+  const root = svg("svg", { viewBox: `0 0 ${W} ${H}`, width: "100%", height: "100%", preserveAspectRatio: "none" });
+  cmd.lines.forEach((values, e) => {
+    const base = top + e * row + row - 6, high = base - row + 10;
+    let points = "";
+    values.forEach((v, i) => {
+      const y = v ? high : base;
+      if (i > 0) points += `${x(cmd.t_ms[i]).toFixed(1)},${(values[i - 1] ? high : base).toFixed(1)} `;
+      points += `${x(cmd.t_ms[i]).toFixed(1)},${y.toFixed(1)} `;
+    });
+    root.append(svg("polyline", { points, fill: "none", stroke: LINE_COLORS[e], "stroke-width": 1.5 }));
+    root.append(svg("text", { x: 4, y: base - 2, "font-size": 11 }, lines[e]));
+  });
+  root.append(svg("text", { x: left, y: H - 4, "font-size": 10 },
+    `${fmt(t0, 1)} .. ${fmt(t1, 1)} ms into the stored trace of ${cmd.source}`));
+  document.getElementById("commands-plot").replaceChildren(root);
+}
+
 function drawCurrent() {
   const c = state.current;
   if (!c) return Promise.resolve();
-  const drawn = [];
   document.getElementById("current-note").textContent =
     `evaluation ${c.idx} (generation ${c.generation}, ${c.purpose}), J ${fmt(c.j)}${c.valid ? "" : " (invalid)"}: ` +
     "the latest finished one; the loop reports no live per-tap Cp of a running evaluation";
-  const taps = c.taps;
-  drawn.push(Plotly.react("taps-plot", [{
-    x: taps.map((t) => t.y), y: taps.map((t) => t.z), text: taps.map((t) => t.name),
-    mode: "markers+text", type: "scatter", textposition: "middle center", textfont: { size: 9, color: "#fff" },
-    marker: { symbol: "square", size: 26, color: c.mean_cp_per_tap, colorscale: "RdBu", reversescale: true,
-      colorbar: { title: { text: "mean Cp" }, thickness: 10 } },
-    hovertemplate: "%{text}: Cp %{marker.color:.4f}<extra></extra>",
-  }], layout({
-    xaxis: { title: { text: "y/W (+ left)" }, range: [0.6, -0.6], zeroline: false },
-    yaxis: { title: { text: "z/H" }, range: [-0.05, 1.05], zeroline: false },
-    shapes: [{ type: "rect", x0: -0.5, x1: 0.5, y0: 0, y1: 1, line: { color: "#6b7280" } }],
-  }), PLOT_CONFIG));
-  drawn.push(Plotly.react("duty-plot", [{ x: c.lines, y: c.duty_cycle, type: "bar", marker: { color: "#16a34a" },
-    text: c.switch_count.map((n) => `${n} switches`), hovertemplate: "%{x}: duty %{y:.3f}, %{text}<extra></extra>" }],
-  layout({ yaxis: { title: { text: "duty cycle" }, range: [0, 1] } }), PLOT_CONFIG));
+  drawTaps(c.taps, c.mean_cp_per_tap);
+  drawDuty(c.lines, c.duty_cycle, c.switch_count);
   const cmd = c.commands;
   document.getElementById("commands-note").textContent = cmd ? "" : "no valve commands stored (traces.short_s = 0)";
-  if (cmd) {
-    drawn.push(Plotly.react("commands-plot", cmd.lines.map((values, e) => ({
-      x: cmd.t_ms, y: values.map((v) => 3 - e + 0.8 * v), name: c.lines[e], mode: "lines", type: "scatter",
-      line: { shape: "hv", width: 1.5 },
-    })), layout({
-      xaxis: { title: { text: `valve commands (ms into the stored trace of ${cmd.source})` } },
-      yaxis: { tickvals: [3.4, 2.4, 1.4, 0.4], ticktext: c.lines, range: [-0.2, 4] }, showlegend: false,
-    }), PLOT_CONFIG));
-  } else {
-    Plotly.purge("commands-plot");
+  if (cmd && cmd.idx !== commandsShown) {
+    commandsShown = cmd.idx;
+    drawCommands(cmd, c.lines);
+  } else if (!cmd) {
+    commandsShown = null;
+    document.getElementById("commands-plot").replaceChildren();
   }
   const energetics = [];
   if (c.c_mu !== null && c.c_mu !== undefined) energetics.push(`C_mu ${c.c_mu.toExponential(3)}`);
   if (c.p0_bar !== null && c.p0_bar !== undefined) energetics.push(`reservoir pressure ${fmt(c.p0_bar, 3)} bar`);
   document.getElementById("energetics").textContent = energetics.length ? energetics.join(" · ") : "C_mu not reported by this rig";
-  return Promise.all(drawn);
+  return Promise.resolve();
 }
 
 // ----- one law's traces and spectra ----------------------------------------------------------
@@ -273,7 +324,7 @@ async function showDetail(path) {
         x: d.trace.t_ms, y: d.trace.commands[name].map((v) => 3 - e + 0.8 * v), name, mode: "lines", type: "scatter",
         line: { shape: "hv", width: 1 },
       })), layout({ yaxis: { tickvals: [3.4, 2.4, 1.4, 0.4], ticktext: LINE_NAMES, range: [-0.2, 4] }, showlegend: false,
-        xaxis: { title: { text: "valve commands (ms)" } } }), PLOT_CONFIG);
+        xaxis: { title: { text: "valve commands (ms; first 100 ms shown, drag to pan)" }, range: [0, 100] } }), PLOT_CONFIG);
     } else {
       Plotly.purge("detail-commands-plot");
     }
@@ -302,27 +353,48 @@ async function showDetail(path) {
 
 // ----- drawing: events only mark panels dirty; one pass at a time redraws them -----------------
 
+// The J plot is redrawn as soon as possible (its points must appear within a second); the other
+// panels at most every PERIOD_MS, so a fast campaign cannot keep the page busy redrawing them.
 const DRAW = { j: drawJ, campaign: drawCampaign, current: drawCurrent, loops: drawLoops };
-const MIN_GAP_MS = 150;
+const PERIOD_MS = { j: 0, campaign: 500, current: 1000, loops: 500 };
+const lastDrawn = {};
 const dirty = new Set();
 let timer = null;
 let drawing = false;
 
+function due(name, now) {
+  return (lastDrawn[name] || 0) + PERIOD_MS[name] <= now;
+}
+
+function schedule() {
+  if (timer !== null || drawing || dirty.size === 0) return;
+  const now = Date.now();
+  const wait = Math.min(...[...dirty].map((name) => Math.max(0, (lastDrawn[name] || 0) + PERIOD_MS[name] - now)));
+  timer = setTimeout(redraw, Math.max(20, wait));
+}
+
 function mark(...names) {
   for (const name of names) dirty.add(name);
-  if (timer === null && !drawing) timer = setTimeout(redraw, MIN_GAP_MS);
+  schedule();
 }
 
 async function redraw() {
   timer = null;
   drawing = true;
-  const names = Object.keys(DRAW).filter((name) => dirty.has(name));
-  dirty.clear();
   try {
-    for (const name of names) await DRAW[name]();
+    for (const name of Object.keys(DRAW)) {
+      if (!dirty.has(name) || !due(name, Date.now())) continue;
+      dirty.delete(name);
+      lastDrawn[name] = Date.now();
+      const started = performance.now();
+      await DRAW[name]();
+      const spent = window.lgpc.drawMs[name];
+      spent.push(performance.now() - started);
+      if (spent.length > 200) spent.shift();
+    }
   } finally {
     drawing = false;
-    if (dirty.size) timer = setTimeout(redraw, MIN_GAP_MS);
+    schedule();
   }
 }
 
@@ -360,11 +432,6 @@ function connect() {
   };
 }
 
-Plotly.newPlot("j-plot", [], layout({ xaxis: { title: { text: "evaluation" } }, yaxis: { title: { text: "J" } } }), PLOT_CONFIG)
-  .then(() => {
-    document.getElementById("j-plot").on("plotly_click", (event) => {
-      const idx = event.points[0].customdata;
-      if (idx !== undefined) showDetail(`/api/evaluation/${idx}`);
-    });
-    connect();
-  });
+jPlot = new JPlot(document.getElementById("j-plot"), (idx) => showDetail(`/api/evaluation/${idx}`));
+window.lgpc.pointAt = (k) => jPlot.pointAt(k);
+connect();
