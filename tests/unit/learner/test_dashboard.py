@@ -390,3 +390,16 @@ def test___off_loopback___every_request_needs_the_token(store_path: Path) -> Non
         assert page.status == 200 and f"{TOKEN_COOKIE}={token}" in page.headers["set-cookie"]
         assert client.get("/api/snapshot", headers={"cookie": f"{TOKEN_COOKIE}={token}"}).status == 200
         assert client.get("/api/snapshot", headers={TOKEN_HEADER: token}).status == 200
+
+
+def test___pyproject___ships_every_static_file_of_the_page() -> None:
+    import fnmatch
+    import tomllib
+
+    root = Path(__file__).resolve().parents[3]
+    globs = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]
+    static = root / "learner" / "dashboard" / "static"
+    shipped = globs["learner.dashboard"]
+    for path in static.iterdir():
+        name = str(path.relative_to(static.parent))
+        assert any(fnmatch.fnmatch(name, pattern) for pattern in shipped), name
