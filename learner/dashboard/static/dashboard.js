@@ -136,6 +136,10 @@ async function drawLoops() {
       card.badge.textContent = view.answering === null ? "waiting" : "not answering";
       card.badge.className = "badge warn";
       card.fault.textContent = view.error || "";
+      card.table.replaceChildren();
+      card.lateness.replaceChildren();
+      card.latenessIdx = null;
+      card.latenessNote.textContent = "";
       continue;
     }
     card.badge.textContent = s.state;
