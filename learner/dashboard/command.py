@@ -9,9 +9,13 @@ import os
 import secrets
 import socket
 import sys
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from learner.errors import LearnerError
+
+if TYPE_CHECKING:
+    from learner.dashboard.campaign import CampaignReader
+    from learner.dashboard.loops import LoopWatcher
 
 TOKEN_ENV = "LGPC_DASHBOARD_TOKEN"
 """Environment variable holding the token (needed to serve on a non-loopback address)."""
@@ -97,7 +101,6 @@ def listen(host: str, port: int) -> socket.socket:
                 f"port {port} on {host} is in use; give another --port (or --port 0 for a free one)"
             ) from None
         raise LearnerError(f"cannot listen on {host}:{port}: {exc.strerror}") from None
-    sock.set_inheritable(True)
     return sock
 
 
@@ -106,6 +109,8 @@ def run(args: argparse.Namespace, argv: list[str] | None = None) -> int:
     from learner.dashboard.campaign import CampaignReader
     from learner.dashboard.loops import LoopWatcher, probe
 
+    if not args.loop_timeout > 0 or not args.loop_poll > 0:
+        raise LearnerError("--loop-timeout and --loop-poll are seconds above 0")
     reader = CampaignReader(args.store)
     try:
         token = choose_token(args.host, args.allow_control, dict(os.environ))
@@ -119,7 +124,11 @@ def run(args: argparse.Namespace, argv: list[str] | None = None) -> int:
 
 
 def _serve(
-    reader: Any, watchers: list[Any], sock: socket.socket, args: argparse.Namespace, token: str | None
+    reader: CampaignReader,
+    watchers: list[LoopWatcher],
+    sock: socket.socket,
+    args: argparse.Namespace,
+    token: str | None,
 ) -> int:
     import uvicorn
 

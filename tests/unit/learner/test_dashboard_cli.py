@@ -130,3 +130,8 @@ def test___serving___prints_its_url_answers_and_stops_on_a_signal(store_path: Pa
             process.wait(10)
     assert process.returncode == 0, err
     assert "Traceback" not in err and "dashboard stopped" in err
+
+
+def test___non_positive_loop_timeout___one_line_exit_2(store_path: Path) -> None:
+    done = _lgpc("dashboard", "--store", str(store_path), "--loop-timeout", "0")
+    _one_clear_line(done, "--loop-timeout and --loop-poll are seconds above 0")
