@@ -179,7 +179,8 @@ def build_app(hub: Hub, access: Access) -> Starlette:
         except (ValueError, IndexError):
             return json_response({"ok": False, "message": "no such loop"}, 404)
         outcome = await asyncio.to_thread(control.act, watcher.endpoint, request.path_params["action"])
-        return json_response({"ok": outcome.ok, "message": outcome.message}, 200 if outcome.ok else 409)
+        # The loop's refusal (lease held, not in FAULT) is its answer, not an HTTP error: 200, ok false.
+        return json_response({"ok": outcome.ok, "message": outcome.message})
 
     @asynccontextmanager
     async def lifespan(app: Starlette) -> AsyncIterator[None]:

@@ -86,7 +86,7 @@ def test___live_campaign___j_plot_gains_points_and_the_loop_panel_shows_its_stat
 ) -> None:
     with (
         live_campaign(tmp_path) as campaign,
-        dashboard(campaign.store, "--loop", campaign.endpoint, folder=tmp_path) as running,
+        dashboard(campaign.store, "--loop", campaign.endpoint, "--allow-control", folder=tmp_path) as running,
     ):
         page = browser.new_page(viewport={"width": 1400, "height": 1300})
         errors = PageErrors()
@@ -108,6 +108,11 @@ def test___live_campaign___j_plot_gains_points_and_the_loop_panel_shows_its_stat
         page.wait_for_function("window.lgpc.detailShown !== null", timeout=30_000)
         screenshot = tmp_path / "dashboard.png"
         page.screenshot(path=str(screenshot), full_page=True)
+        page.click("#loops button:text('abort')")
+        page.wait_for_function("document.querySelector('#loops .loop').textContent.includes('lease_held')")
+        assert campaign.learner.poll() is None, (
+            "an abort refused for the lease must leave the campaign running"
+        )
         page.close()
         assert errors.messages == []
     assert screenshot.stat().st_size > 10_000
