@@ -16,7 +16,9 @@ def test___demo___runs_the_campaign_through_the_loop_and_stops_it_cleanly() -> N
         lgpc_command(
             "demo", "--population", "10", "--generations", "2", "--sweep-seeds", "1", "--no-progress"
         ),
-        capture_output=True, text=True, timeout=900,
+        capture_output=True,
+        text=True,
+        timeout=900,
     )
     assert done.returncode == 0, done.stderr[-3000:]
     out = done.stdout

@@ -148,8 +148,9 @@ def test___two_loops___share_the_evaluations_and_each_measures_its_baseline(tmp_
     try:
         config = write_config(tmp_path, window_s=1.0, rest_s=0.2, generations=2)
         store = tmp_path / "c.sqlite"
-        done = subprocess.run(learn(config, store, first.endpoint, second.endpoint), capture_output=True,
-                              timeout=600)
+        done = subprocess.run(
+            learn(config, store, first.endpoint, second.endpoint), capture_output=True, timeout=600
+        )
         assert done.returncode == 0, done.stderr.decode()[-3000:]
         rows = check_complete(store, 2)
         sources = {source for kind, _, source, *_ in rows if kind == "law"}

@@ -14,6 +14,8 @@ def test___simff_best_law___matches_the_best_periodic_forcing_in_4_of_5_campaign
     report = quality_check("SIMFF")
     print(f"J* = {np.mean(report.j_star_fresh):.4f} at {report.reference.label}")
     for row in report.rows:
-        print(f"campaign {row.campaign_seed}: best {row.best_cost:.4f}, fresh {row.fresh_mean_j:.4f}, "
-              f"J - J* = {row.margin:+.4f}")
+        print(
+            f"campaign {row.campaign_seed}: best {row.best_cost:.4f}, fresh {row.fresh_mean_j:.4f}, "
+            f"J - J* = {row.margin:+.4f}"
+        )
     assert report.passed >= 4

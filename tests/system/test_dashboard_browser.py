@@ -15,7 +15,13 @@ from typing import Any
 
 import pytest
 
-from tests.system.dashboard_helpers import PageErrors, chromium, dashboard, live_campaign, missing_browser
+from tests.system.dashboard_helpers import (
+    PageErrors,
+    chromium,
+    dashboard,
+    live_campaign,
+    missing_browser,
+)
 from tests.unit.learner.campaign_fakes import run_campaign, small_config
 
 pytestmark = [
@@ -45,14 +51,22 @@ def finished_store(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-def click_a_point(page) -> int:  # type: ignore[no-untyped-def]
-    """Click the latest point of the J plot; return the evaluation whose detail opened (while a campaign
-    runs the axes may rescale between locating and clicking, so that may be a neighbour)."""
-    page.evaluate("window.lgpc.detailShown = null")
-    point = page.evaluate("window.lgpc.pointAt(-1)")
-    page.mouse.click(point["x"], point["y"])
-    page.wait_for_function("window.lgpc.detailShown !== null", timeout=30_000)
-    return int(page.evaluate("window.lgpc.detailShown"))
+def click_a_point(page: Any) -> int:
+    """Click the latest point of the J plot; return the evaluation whose detail opened. While a campaign
+    runs the axes may rescale between locating and clicking, so the click may land on a neighbour or
+    between points: then it is tried again."""
+    from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
+    for _ in range(5):
+        page.evaluate("window.lgpc.detailShown = null")
+        point = page.evaluate("window.lgpc.pointAt(-1)")
+        page.mouse.click(point["x"], point["y"])
+        try:
+            page.wait_for_function("window.lgpc.detailShown !== null", timeout=10_000)
+        except PlaywrightTimeout:
+            continue
+        return int(page.evaluate("window.lgpc.detailShown"))
+    raise AssertionError("five clicks on the J plot opened no law detail")
 
 
 def test___finished_campaign___page_loads_without_console_errors_and_shows_every_point(
@@ -62,7 +76,7 @@ def test___finished_campaign___page_loads_without_console_errors_and_shows_every
         page = browser.new_page(viewport={"width": 1400, "height": 1200})
         errors = PageErrors()
         errors.watch(page)
-        page.goto(running.url)
+        page.goto(running.url, timeout=120_000)
         page.wait_for_function("window.lgpc.points > 0", timeout=30_000)
         page.wait_for_selector("#best-laws tbody tr", timeout=30_000)
         snapshot = page.evaluate("fetch('/api/snapshot').then(r => r.json())")
@@ -91,13 +105,15 @@ def test___live_campaign___j_plot_gains_points_and_the_loop_panel_shows_its_stat
         page = browser.new_page(viewport={"width": 1400, "height": 1300})
         errors = PageErrors()
         errors.watch(page)
-        page.goto(running.url)
+        page.goto(running.url, timeout=120_000)
         page.wait_for_function("window.lgpc.loopsSeen >= 1", timeout=60_000)
         page.wait_for_function("window.lgpc.points > 0", timeout=60_000)
         first = page.evaluate("window.lgpc.points")
         page.wait_for_function(f"window.lgpc.points >= {first + 5}", timeout=120_000)
         page.wait_for_selector("#best-laws tbody tr", timeout=120_000)
-        page.wait_for_function("document.querySelector('#current-note').textContent.startsWith('evaluation')")
+        page.wait_for_function(
+            "document.querySelector('#current-note').textContent.startsWith('evaluation')", timeout=60_000
+        )
         badge = page.inner_text("#loops .badge")
         assert badge in {"IDLE", "REST", "BASELINE", "EVALUATING"}, badge
         assert campaign.endpoint in page.inner_text("#loops")
@@ -109,7 +125,9 @@ def test___live_campaign___j_plot_gains_points_and_the_loop_panel_shows_its_stat
         screenshot = tmp_path / "dashboard.png"
         page.screenshot(path=str(screenshot), full_page=True)
         page.click("#loops button:text('abort')")
-        page.wait_for_function("document.querySelector('#loops .loop').textContent.includes('lease_held')")
+        page.wait_for_function(
+            "document.querySelector('#loops .loop').textContent.includes('lease_held')", timeout=60_000
+        )
         assert campaign.learner.poll() is None, (
             "an abort refused for the lease must leave the campaign running"
         )

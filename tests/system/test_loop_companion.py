@@ -140,7 +140,10 @@ def test___endpoint_in_use___clear_error_and_exit_1(tmp_path: Path) -> None:
     squatter = context.socket(zmq.ROUTER)
     port = squatter.bind_to_random_port("tcp://127.0.0.1")
     try:
-        with pytest.raises(AssertionError) as failed, loop_process(tmp_path, "--endpoint", f"tcp://127.0.0.1:{port}"):
+        with (
+            pytest.raises(AssertionError) as failed,
+            loop_process(tmp_path, "--endpoint", f"tcp://127.0.0.1:{port}"),
+        ):
             pass
     finally:
         squatter.close(linger=0)
