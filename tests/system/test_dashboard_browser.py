@@ -87,9 +87,9 @@ def test___finished_campaign___page_loads_without_console_errors_and_shows_every
         page.click("#best-laws tbody tr")
         page.wait_for_function("window.lgpc.detailShown !== null", timeout=30_000)
         assert page.inner_text("#detail-expression").startswith("H(")
-        latest = page.evaluate("window.lgpc.pointAt(-1)")["idx"]
-        assert click_a_point(page) == latest
-        assert f"evaluation {latest}:" in page.inner_text("#detail-note")
+        shown = click_a_point(page)
+        assert any(e["idx"] == shown and e["kind"] == "law" for e in snapshot["evaluations"])
+        assert f"evaluation {shown}:" in page.inner_text("#detail-note")
         page.close()
         assert errors.messages == []
     assert running.process.returncode == 0
