@@ -1,9 +1,9 @@
 """Effective size of the SIMFF population on the simulated plant: distinct command sequences per generation.
 
 For each campaign seed: the SIMFF preset (population 50, 5 generations, the paper's
-re-evaluations) in-process, once as configured (generation 1 re-drawn,
-``refinements.redraw_tries`` 50) and once with ``redraw_tries = 0`` (the former
-behaviour, measured in the same run as the baseline). Prints per generation the median
+re-evaluations) in-process, as configured (generation 1 re-drawn,
+``refinements.redraw_tries`` 50), with ``redraw_tries = 0`` (the former behaviour,
+measured in the same run as the baseline) and with ``distinct_offspring`` on. Prints per generation the median
 over campaign seeds of the distinct command sequences among non-constant individuals
 (``distinct_laws_per_generation``), of constant individuals, the best J, and generation
 1's learner overhead (its re-draws and pre-evaluations included).
@@ -22,16 +22,18 @@ from typing import Any
 import numpy as np
 
 
-def run(preset: str, seed: int, tries: int, folder: str) -> tuple[list[Any], float]:
-    """One campaign; its generation reports and the wall time of generation 1's set-up."""
+def run(
+    preset: str, seed: int, refinements: dict[str, Any], folder: str, label: str
+) -> tuple[list[Any], float]:
+    """One campaign with ``refinements`` merged into the preset; its generation reports and wall time."""
     from learner.config import merge_tables, validate_config
     from learner.engine import Campaign
     from learner.evaluators.inprocess import InProcessEvaluator
     from learner.presets import preset_data
     from learner.store import CampaignStore
 
-    config = validate_config(merge_tables(preset_data(preset), {"refinements": {"redraw_tries": tries}}))
-    store = CampaignStore(Path(folder) / f"{preset}-{seed}-{tries}.sqlite")
+    config = validate_config(merge_tables(preset_data(preset), {"refinements": refinements}))
+    store = CampaignStore(Path(folder) / f"{preset}-{seed}{label}.sqlite")
     try:
         started = time.perf_counter()
         result = Campaign(config, seed, store, InProcessEvaluator(), render_expressions=False).run()
@@ -54,18 +56,23 @@ def main() -> None:
     args = parser.parse_args()
 
     with tempfile.TemporaryDirectory() as folder:
-        for label, tries in (("", 50), ("_without_redraw", 0)):
+        variants: tuple[tuple[str, dict[str, Any]], ...] = (
+            ("", {}),
+            ("_without_redraw", {"redraw_tries": 0}),
+            ("_distinct_offspring", {"distinct_offspring": True}),
+        )
+        for label, refinements in variants:
             distinct, constant, best, walls, overhead = [], [], [], [], []
             for seed in range(1, args.campaigns + 1):
-                reports, wall = run(args.preset, seed, tries, folder)
+                reports, wall = run(args.preset, seed, refinements, folder, label)
                 distinct.append([r.diversity.distinct_commands for r in reports])
                 constant.append([r.diversity.constant for r in reports])
                 best.append([r.best_cost for r in reports])
                 walls.append(wall)
                 overhead.append(reports[0].overhead_s)
-                redrawn = reports[0].diversity.redrawn
+                redrawn = [r.diversity.redrawn for r in reports]
                 print(f"campaign_{seed}{label}_distinct_per_generation: {line(distinct[-1])}")
-                print(f"campaign_{seed}{label}_generation_1_redrawn: {redrawn}")
+                print(f"campaign_{seed}{label}_redrawn_per_generation: {line(redrawn)}")
             print(f"distinct_laws_per_generation{label}: {line(list(np.median(distinct, axis=0)), 1)}")
             print(f"constant_per_generation{label}: {line(list(np.median(constant, axis=0)), 1)}")
             print(f"best_j_per_generation{label}: {line(list(np.median(best, axis=0)), 4)}")

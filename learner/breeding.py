@@ -79,3 +79,11 @@ def breed(
                 )
             )
     return children
+
+
+def mutant(
+    rng: np.random.Generator, ranked: Sequence[Ranked], shape: LawShape, evolution: EvolutionConfig
+) -> Offspring:
+    """One mutation of a tournament winner: the replacement of an offspring that adds nothing new."""
+    parent = tournament(rng, ranked, min(evolution.tournament, len(ranked)))
+    return Offspring(mutate(rng, parent.law, shape), "mutation", ((parent.generation, parent.position),))

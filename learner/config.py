@@ -151,6 +151,11 @@ class RefinementsConfig(_Section):
         le=10_000,
         description="generation 1: draws again a random law constant or repeating commands (0: off)",
     )
+    distinct_offspring: bool = Field(
+        False,
+        description="later generations: a crossover or mutation child that is constant or repeats "
+        "another's commands is replaced by a new mutation (up to redraw_tries times)",
+    )
     reevaluate_top: int = Field(5, ge=0, le=100_000)
     reevaluations: int = Field(5, ge=0, le=1000)
     max_reruns: int = Field(

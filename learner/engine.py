@@ -17,7 +17,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from learner.breeding import Ranked, breed
+from learner.breeding import Offspring as Child
+from learner.breeding import Ranked, breed, mutant
 from learner.config import CampaignConfig
 from learner.errors import ConfigError, EvaluatorError, ReplayDivergenceError, StoreError
 from learner.evaluators.base import BaselineRef, Evaluator, Timeline
@@ -103,7 +104,8 @@ class Diversity:
     (open-loop laws from k = 0, feedback laws on the campaign's first unforced trace)."""
     constant: int
     redrawn: int = 0
-    """Generation 1 only: random laws drawn again because they were constant or repeated commands."""
+    """Laws drawn again because they were constant or repeated commands: generation 1's random
+    laws (``redraw_tries``), later generations' children (``distinct_offspring``)."""
 
     def as_dict(self) -> dict[str, int]:
         """The counts, for the store's meta table and logs."""
@@ -186,6 +188,7 @@ class Campaign:
         self._judged_from = 0
         self._redrawn = 0
         self._redraw_s = 0.0
+        self._rebred = 0
         self.reports: list[GenerationReport] = []
         self.overhead_s = 0.0
 
@@ -313,7 +316,9 @@ class Campaign:
                     self._finish_report(report, started, waited, rendering)
                     break
                 ranked = [Ranked(i + 1, ind.position, generation, ind.law) for i, ind in enumerate(ranking)]
-                children = breed(self.rng, ranked, self.shape, self.config.evolution)
+                children = self._distinct_children(
+                    breed(self.rng, ranked, self.shape, self.config.evolution), ranked
+                )
                 offspring = [(c.law, c.operator, c.parents, None) for c in children]
                 self._finish_report(report, started, waited, rendering)
                 generation += 1
@@ -478,6 +483,31 @@ class Campaign:
             result.append((law, operator, parents, origin))
         return result
 
+    def _distinct_children(self, children: list[Child], ranked: list[Ranked]) -> list[Child]:
+        """With ``distinct_offspring``: crossover and mutation children that are constant (on the latest
+        unforced trace) or repeat an earlier child's commands are replaced by new mutations, bounded
+        by ``redraw_tries``; elitism and replication copies are kept as the paper breeds them.
+        """
+        refinements = self.config.refinements
+        if not refinements.distinct_offspring or not refinements.pre_evaluation:
+            return children
+        seen: set[str] = set()
+        result: list[Child] = []
+        self._rebred = 0
+        for child in children:
+            for attempt in range(refinements.redraw_tries + 1):
+                law_hash, memo = self._facts(child.law)
+                if child.operator not in ("crossover", "mutation") or attempt == refinements.redraw_tries:
+                    break
+                if memo.commands_key not in seen and self._preevaluate(law_hash, memo) == "varying":
+                    break
+                child = mutant(self.rng, ranked, self.shape, self.config.evolution)
+                self._rebred += 1
+            if memo.commands_key is not None:
+                seen.add(memo.commands_key)
+            result.append(child)
+        return result
+
     def _diversity(self, generation: int, individuals: list[Individual]) -> Diversity:
         """Count and record (store meta ``diversity``) the generation's effective size."""
         keys = {
@@ -490,7 +520,7 @@ class Campaign:
             distinct_laws=len({ind.law_hash for ind in individuals}),
             distinct_commands=len(keys),
             constant=sum(1 for ind in individuals if ind.preeval in ("constant_off", "constant_on")),
-            redrawn=self._redrawn if generation == 1 else 0,
+            redrawn=self._redrawn if generation == 1 else self._rebred,
         )
         stored = json.loads(self.store.meta().get("diversity", "{}"))
         stored[str(generation)] = diversity.as_dict()

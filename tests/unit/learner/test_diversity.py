@@ -173,3 +173,36 @@ def test___law_reading_no_input___has_the_commands_of_a_full_kernel_run() -> Non
         law = compiled(expression)
         full = runner.commands(law, runner.zeros(SETTLE + EQUIVALENCE_SAMPLES))
         assert np.array_equal(harmonic_commands(runner, law, SETTLE), full), expression
+
+
+def test___distinct_offspring___replaces_constant_or_repeated_children_of_later_generations(
+    tmp_path: Path,
+) -> None:
+    config = small_config(
+        evolution={"population": POPULATION, "tournament": 4},
+        refinements={"distinct_offspring": True, "reevaluate_top": 0},
+    )
+    result, store, _ = run_campaign(config, 14, tmp_path / "c.sqlite")
+    for generation in range(2, result.generations + 1):
+        rows = table(
+            store,
+            "SELECT i.operator, i.preeval, l.actuation_key FROM individuals i JOIN laws l USING (law_hash)"
+            f" WHERE i.generation = {generation} ORDER BY i.position",
+        )
+        bred = [(verdict, key) for operator, verdict, key in rows if operator in ("crossover", "mutation")]
+        assert bred and all(verdict == "varying" for verdict, _ in bred)
+        elite = [key for operator, _, key in rows if operator == "elitism"]
+        keys = [key for _, key in bred]
+        assert len(set(keys)) == len(keys) and not set(keys) & set(elite)
+    diversity = json.loads(store.meta()["diversity"])
+    assert sum(diversity[str(g)]["redrawn"] for g in range(2, result.generations + 1)) > 0
+
+    plain, plain_store, _ = run_campaign(
+        small_config(
+            evolution={"population": POPULATION, "tournament": 4}, refinements={"reevaluate_top": 0}
+        ),
+        14,
+        tmp_path / "p.sqlite",
+    )
+    plain_diversity = json.loads(plain_store.meta()["diversity"])
+    assert all(plain_diversity[str(g)]["redrawn"] == 0 for g in range(2, plain.generations + 1))
