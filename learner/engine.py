@@ -354,13 +354,17 @@ class Campaign:
     # ----- baselines and pre-evaluation ---------------------------------------------------
 
     def _measure_baseline(self, generation: int) -> None:
-        """The unforced reference (and, for pre-evaluation, its short trace); invalid ones re-run."""
+        """The unforced reference (and, for pre-evaluation, its short trace); invalid ones re-run.
+
+        The trace covers the settle time plus ``pre_evaluation_s`` (constancy is judged after
+        the settle time), within the baseline window a loop can record.
+        """
         refinements = self.config.refinements
-        pre_s = (
-            self.config.timeline.settle_s + refinements.pre_evaluation_s
-            if refinements.pre_evaluation
-            else 0.0
-        )
+        timeline = self.config.timeline
+        pre_s = 0.0
+        if refinements.pre_evaluation:
+            settled = min(timeline.settle_s + refinements.pre_evaluation_s, timeline.baseline_window_s)
+            pre_s = max(refinements.pre_evaluation_s, settled)
         trace_s = max(self.config.traces.short_s, pre_s)
         samples = round(trace_s * SAMPLE_RATE_HZ)
         reasons: list[str] = []

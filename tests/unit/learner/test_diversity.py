@@ -206,3 +206,16 @@ def test___distinct_offspring___replaces_constant_or_repeated_children_of_later_
     )
     plain_diversity = json.loads(plain_store.meta()["diversity"])
     assert all(plain_diversity[str(g)]["redrawn"] == 0 for g in range(2, plain.generations + 1))
+
+
+def test___baseline_trace___covers_settle_and_pre_evaluation_within_the_baseline_window(
+    tmp_path: Path,
+) -> None:
+    short_window = small_config(stopping={"generations": 1})  # settle 0.1 s + 1.0 s > baseline 1.0 s
+    _, _, evaluator = run_campaign(short_window, 3, tmp_path / "a.sqlite")
+    baselines = [task for task in evaluator.sent if task.kind == "baseline"]
+    assert baselines and all(task.short_trace_samples == SAMPLE_RATE_HZ for task in baselines)
+    long_window = small_config(timeline={"baseline_window_s": 5.0}, stopping={"generations": 1})
+    _, _, evaluator = run_campaign(long_window, 3, tmp_path / "b.sqlite")
+    baselines = [task for task in evaluator.sent if task.kind == "baseline"]
+    assert all(task.short_trace_samples == round(1.1 * SAMPLE_RATE_HZ) for task in baselines)
