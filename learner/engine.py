@@ -186,6 +186,7 @@ class Campaign:
         self._first_trace: np.ndarray | None = None
         self._settle_samples = round(config.timeline.settle_s * SAMPLE_RATE_HZ)
         self._judged_from = 0
+        self._first_judged_from = 0
         self._redrawn = 0
         self._redraw_s = 0.0
         self._rebred = 0
@@ -409,6 +410,7 @@ class Campaign:
         self._judged_from = self._settle_samples if n > self._settle_samples else 0
         if self._first_trace is None:
             self._first_trace = cp
+            self._first_judged_from = self._judged_from
 
     def _facts(self, law: LawSpec) -> tuple[str, _Memo]:
         compiled = compile_law(law)
@@ -428,7 +430,10 @@ class Campaign:
                     actuation = commands
             elif self._first_trace is not None:
                 u = self.runner.commands(compiled, self._first_trace)
-                commands = actuation_key(u, compiled.n_outputs, self._judged_from, prefix="cmd")
+                commands = actuation_key(u, compiled.n_outputs, self._first_judged_from, prefix="cmd")
+                if self._trace is self._first_trace:
+                    verdict_now = verdict_of(u, compiled.n_outputs, self._judged_from).verdict
+                    self._preeval_memo[(law_hash, self._trace_idx or 0)] = verdict_now
             memo = _Memo(compiled, harmonic_only, actuation, verdict, commands)
             self._memo[law_hash] = memo
         return law_hash, memo
