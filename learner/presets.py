@@ -125,7 +125,9 @@ def canonical_name(name: str) -> str:
     key = name.strip().upper().replace("HSTAR", "H*")
     entry = _PRESETS.get(_ALIASES.get(key, key))
     if entry is None:
-        raise ConfigError(f"unknown preset {name!r}; use one of {', '.join(preset_names())}")
+        raise ConfigError(
+            f"unknown preset {name!r}; use one of {', '.join(preset_names())} (generalized = SIMO+h*)"
+        )
     return entry[0]
 
 
