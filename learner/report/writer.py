@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -67,7 +68,7 @@ def _write(data: CampaignData, out: Path, sweep: list[SweepCase] | None) -> Path
     best = A.best_laws(data, generator)
     ref = A.reference(data, sweep)
     sections = [
-        _learning(learn, ref, out),
+        _learning(learn, ref, out, data.meta),
         _best(best, ref, out),
         _inputs(data, out),
         _map(data, generator, out),
@@ -145,7 +146,7 @@ def _summary(data: CampaignData, learn: A.Learning, best: list[A.BestLaw], ref: 
     return table
 
 
-def _learning(learn: A.Learning, ref: A.Reference | None, out: Path) -> Section:
+def _learning(learn: A.Learning, ref: A.Reference | None, out: Path, meta: dict[str, str]) -> Section:
     section = Section("Learning")
     if not learn.generations:
         section.paragraph("No generation has been ranked yet.", missing=True)
@@ -162,9 +163,21 @@ def _learning(learn: A.Learning, ref: A.Reference | None, out: Path) -> Section:
             "each evaluation, as stored)."
         ),
     )
-    table = Table(["generation", "best J", "std", "evaluations of the best", "evaluations", "rig time (min)"])
+    table = Table(
+        [
+            "generation",
+            "best J",
+            "std",
+            "evaluations of the best",
+            "evaluations",
+            "rig time (min)",
+            "distinct commands / constant",
+        ]
+    )
+    diversity = json.loads(meta.get("diversity", "{}"))
     for g in learn.generations:
         count = sum(learn.evaluations_by_generation.get(g.generation, {}).values())
+        counts = diversity.get(str(g.generation))
         table.add(
             g.generation,
             _fmt(g.best_cost),
@@ -172,6 +185,7 @@ def _learning(learn: A.Learning, ref: A.Reference | None, out: Path) -> Section:
             g.best_n,
             count,
             round(learn.rig_time_by_generation.get(g.generation, 0.0) / 60, 2),
+            f"{counts['distinct_commands']} / {counts['constant']}" if counts else "–",
         )
     section.table(table)
     return section

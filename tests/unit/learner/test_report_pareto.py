@@ -82,6 +82,7 @@ def test___simulated_campaign___report_shows_the_front_with_b_star_and_the_best(
     text = html.unescape(index.read_text(encoding="utf-8"))
     assert "Pareto front of J and C_mu" in text and "b* (J 0.664, C_mu 9.6e-3)" in text
     assert "objective</td><td>J + gamma C_mu with gamma = 10" in text
+    assert "distinct commands / constant" in text and "<td>12 / 0</td>" in text  # generation 1 re-drawn
 
 
 def test___rig_campaign_without_calibration___section_says_why_there_is_no_front(tmp_path: Path) -> None:
