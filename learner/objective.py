@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from learner.config import EnergyConfig
 from learner.errors import ConfigError
 from protocol.results import EvaluationResult
 
@@ -36,11 +37,11 @@ def _plant(overrides: dict[str, Any]) -> Any:
 
 
 def energy_terms(
-    result: EvaluationResult, energy: Any, plant_overrides: dict[str, Any] | None = None
+    result: EvaluationResult, energy: EnergyConfig, plant_overrides: dict[str, Any] | None = None
 ) -> EnergyTerms | None:
     """C_mu and P_s of ``result`` by ``energy.c_mu_source``; None when that source has nothing.
 
-    ``energy`` is the campaign's EnergyConfig; the slot geometry, edge weights and the drag
+    ``energy`` is the campaign's ``[energy]`` section; the slot geometry, edge weights and the drag
     model C_D = cd_u (cd_a + cd_b J) are the plant note's (``plant.overrides`` applied).
     """
     source = energy.c_mu_source
