@@ -25,7 +25,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from rt_loop.client import LoopClient
+from learner.client import LoopClient
 from tests.system.dashboard_helpers import chromium, dashboard, live_campaign, missing_browser
 
 

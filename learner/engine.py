@@ -17,7 +17,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from learner.breeding import Ranked, breed
+from learner.breeding import Offspring as Child
+from learner.breeding import Ranked, breed, mutant
 from learner.config import CampaignConfig
 from learner.errors import ConfigError, EvaluatorError, ReplayDivergenceError, StoreError
 from learner.evaluators.base import BaselineRef, Evaluator, KeepsResults, Timeline
@@ -103,7 +104,8 @@ class Diversity:
     (open-loop laws from k = 0, feedback laws on the campaign's first unforced trace)."""
     constant: int
     redrawn: int = 0
-    """Generation 1 only: random laws drawn again because they were constant or repeated commands."""
+    """Laws drawn again because they were constant or repeated commands: generation 1's random
+    laws (``redraw_tries``), later generations' children (``distinct_offspring``)."""
 
     def as_dict(self) -> dict[str, int]:
         """The counts, for the store's meta table and logs."""
@@ -184,8 +186,10 @@ class Campaign:
         self._first_trace: np.ndarray | None = None
         self._settle_samples = round(config.timeline.settle_s * SAMPLE_RATE_HZ)
         self._judged_from = 0
+        self._first_judged_from = 0
         self._redrawn = 0
         self._redraw_s = 0.0
+        self._rebred = 0
         self.reports: list[GenerationReport] = []
         self.overhead_s = 0.0
 
@@ -321,7 +325,9 @@ class Campaign:
                     self._finish_report(report, started, waited, rendering)
                     break
                 ranked = [Ranked(i + 1, ind.position, generation, ind.law) for i, ind in enumerate(ranking)]
-                children = breed(self.rng, ranked, self.shape, self.config.evolution)
+                children = self._distinct_children(
+                    breed(self.rng, ranked, self.shape, self.config.evolution), ranked
+                )
                 offspring = [(c.law, c.operator, c.parents, None) for c in children]
                 self._finish_report(report, started, waited, rendering)
                 generation += 1
@@ -359,15 +365,18 @@ class Campaign:
     # ----- baselines and pre-evaluation ---------------------------------------------------
 
     def _measure_baseline(self, generation: int) -> None:
-        """The unforced reference (and, for pre-evaluation, its short trace); invalid ones re-run."""
+        """The unforced reference (and, for pre-evaluation, its short trace); invalid ones re-run.
+
+        The trace covers the settle time plus ``pre_evaluation_s`` (constancy is judged after
+        the settle time), within the baseline window a loop can record.
+        """
         refinements = self.config.refinements
-        pre_s = (
-            self.config.timeline.settle_s + refinements.pre_evaluation_s
-            if refinements.pre_evaluation
-            else 0.0
-        )
-        # the loop refuses a trace longer than the baseline window; pre-evaluation copes with a shorter one
-        trace_s = min(max(self.config.traces.short_s, pre_s), self.config.timeline.baseline_window_s)
+        timeline = self.config.timeline
+        pre_s = 0.0
+        if refinements.pre_evaluation:
+            settled = min(timeline.settle_s + refinements.pre_evaluation_s, timeline.baseline_window_s)
+            pre_s = max(refinements.pre_evaluation_s, settled)
+        trace_s = max(self.config.traces.short_s, pre_s)
         samples = round(trace_s * SAMPLE_RATE_HZ)
         reasons: list[str] = []
         fresh_failures = 0
@@ -418,6 +427,7 @@ class Campaign:
         self._judged_from = self._settle_samples if n > self._settle_samples else 0
         if self._first_trace is None:
             self._first_trace = cp
+            self._first_judged_from = self._judged_from
 
     def _facts(self, law: LawSpec) -> tuple[str, _Memo]:
         compiled = compile_law(law)
@@ -437,7 +447,10 @@ class Campaign:
                     actuation = commands
             elif self._first_trace is not None:
                 u = self.runner.commands(compiled, self._first_trace)
-                commands = actuation_key(u, compiled.n_outputs, self._judged_from, prefix="cmd")
+                commands = actuation_key(u, compiled.n_outputs, self._first_judged_from, prefix="cmd")
+                if self._trace is self._first_trace:
+                    verdict_now = verdict_of(u, compiled.n_outputs, self._judged_from).verdict
+                    self._preeval_memo[(law_hash, self._trace_idx or 0)] = verdict_now
             memo = _Memo(compiled, harmonic_only, actuation, verdict, commands)
             self._memo[law_hash] = memo
         return law_hash, memo
@@ -496,6 +509,31 @@ class Campaign:
             result.append((law, operator, parents, origin))
         return result
 
+    def _distinct_children(self, children: list[Child], ranked: list[Ranked]) -> list[Child]:
+        """With ``distinct_offspring``: crossover and mutation children that are constant (on the latest
+        unforced trace) or repeat an earlier child's commands are replaced by new mutations, bounded
+        by ``redraw_tries``; elitism and replication copies are kept as the paper breeds them.
+        """
+        refinements = self.config.refinements
+        if not refinements.distinct_offspring or not refinements.pre_evaluation:
+            return children
+        seen: set[str] = set()
+        result: list[Child] = []
+        self._rebred = 0
+        for child in children:
+            for attempt in range(refinements.redraw_tries + 1):
+                law_hash, memo = self._facts(child.law)
+                if child.operator not in ("crossover", "mutation") or attempt == refinements.redraw_tries:
+                    break
+                if memo.commands_key not in seen and self._preevaluate(law_hash, memo) == "varying":
+                    break
+                child = mutant(self.rng, ranked, self.shape, self.config.evolution)
+                self._rebred += 1
+            if memo.commands_key is not None:
+                seen.add(memo.commands_key)
+            result.append(child)
+        return result
+
     def _diversity(self, generation: int, individuals: list[Individual]) -> Diversity:
         """Count and record (store meta ``diversity``) the generation's effective size."""
         keys = {
@@ -508,7 +546,7 @@ class Campaign:
             distinct_laws=len({ind.law_hash for ind in individuals}),
             distinct_commands=len(keys),
             constant=sum(1 for ind in individuals if ind.preeval in ("constant_off", "constant_on")),
-            redrawn=self._redrawn if generation == 1 else 0,
+            redrawn=self._redrawn if generation == 1 else self._rebred,
         )
         stored = json.loads(self.store.meta().get("diversity", "{}"))
         stored[str(generation)] = diversity.as_dict()

@@ -162,7 +162,7 @@ def test___summary___matches_lgpc_status_best_laws_and_the_stop(
     shown = summary["best_laws"]
     assert [law["law_hash"] for law in shown] == [law["law_hash"] for law in expected]
     assert [law["cost"] for law in shown] == [law["cost"] for law in expected]
-    assert all(law["expression"].startswith("H(") for law in shown)
+    assert all("H(" in law["expression"] for law in shown)
     assert summary["evaluations"] == count
     assert summary["stopped"] == {"generation": 3, "reason": "reached 3 generations"}
     assert summary["stopping"] == [{"name": "generations", "text": "3 of 3 generations", "fraction": 1.0}]
@@ -227,7 +227,7 @@ def test___evaluation_detail___trace_commands_and_a_spectrum_peaking_at_the_tone
     assert f[np.argmax(s1)] == pytest.approx(TONE_HZ, abs=1.0)
     command = np.asarray(detail["spectra"]["command"])
     assert f[np.argmax(command)] == pytest.approx(100.0, abs=1.0)
-    assert detail["expression"] is not None and detail["expression"].startswith("H(")
+    assert detail["expression"] is not None and "H(" in detail["expression"]  # may open with named t1 = ...
     assert evaluation_detail(reader, 10**6) is None
 
 
