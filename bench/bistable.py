@@ -5,9 +5,13 @@ both in-process on the built-in ``bistable`` plant variant with the same budget 
 x population, the presets' re-evaluations); each campaign's best law is re-evaluated on 8
 fresh plant seeds (J per seed = window mean Cp / that seed's baseline, same timeline).
 gain = mean fresh J of the MIMO best - mean fresh J of the SI best; the figure is the median
-over the campaign seeds. Goal: <= -0.02.
+over the campaign seeds. Goal: <= -0.02. Also printed: the best edge-gated seed alone on the
+fresh seeds (what selection starts from) and what evolution added to it; with
+``--seeding si-only`` the MIMO campaign keeps only the SIMFF seed (the ablation: do the group
+inputs alone let the campaign find a gate?), figure ``mimo_bistable_gain_si_seed_only``.
 
     nice -n 10 python bench/bistable.py [--campaigns 5] [--generations 5] [--population 50]
+                                        [--seeding gates|si-only]
 """
 
 from __future__ import annotations
@@ -26,12 +30,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 FRESH_SEEDS = tuple(range(910_000, 910_008))
 
 
-def campaign_config(preset: str, generations: int, population: int) -> Any:
-    """The preset on the bistable plant with the bench's budget."""
+def campaign_config(preset: str, generations: int, population: int, si_seed_only: bool = False) -> Any:
+    """The preset on the bistable plant with the bench's budget (optionally only its first seed)."""
     from learner.config import validate_config
     from learner.presets import preset_data
 
     data = preset_data(preset)
+    if si_seed_only:
+        data["seeding"]["expressions"] = data["seeding"]["expressions"][:1]
     data["plant"] = {"overrides": {"bistable": True}}
     data.setdefault("evolution", {})["population"] = population
     data.setdefault("stopping", {})["generations"] = generations
@@ -68,6 +74,22 @@ def fresh_j(law: Any, config: Any, baselines: dict[int, float]) -> float:
     return float(np.mean(js))
 
 
+def best_gated_seed_j(config: Any, baselines: dict[int, float]) -> tuple[float, str]:
+    """The lowest fresh mean J among the preset's edge-gated seeds, and that seed."""
+    from learner.lgp import law_from_expression, literals_in_expression
+    from learner.lgp.edge_gates import gated_seeds
+    from learner.presets import BEST_SIMFF
+
+    best = (np.inf, "")
+    for seed in gated_seeds(BEST_SIMFF):
+        text = "; ".join(f"b{e + 1} = {t}" for e, t in enumerate(seed.expressions))
+        law = law_from_expression(text, list(config.laws.inputs), 4, literals_in_expression(text))
+        j = fresh_j(law, config, baselines)
+        if j < best[0]:
+            best = (j, f"{seed.gate_input} gain {seed.gain:g} pair {seed.pair}")
+    return best
+
+
 def plant_config() -> Any:
     from sim_plant.config import load_plant_config
 
@@ -89,19 +111,25 @@ def main() -> None:
     parser.add_argument("--generations", type=int, default=5)
     parser.add_argument("--population", type=int, default=50)
     parser.add_argument("--mimo-preset", default="MIMO-bistable")
+    parser.add_argument("--seeding", choices=["gates", "si-only"], default="gates")
     args = parser.parse_args()
+    si_only = args.seeding == "si-only"
 
     from learner.lgp import simplified_expression
     from rt_loop import batch
 
     started = time.perf_counter()
     si_config = campaign_config("SIMFF", args.generations, args.population)
-    mimo_config = campaign_config(args.mimo_preset, args.generations, args.population)
+    mimo_config = campaign_config(args.mimo_preset, args.generations, args.population, si_only)
     baselines = {
         seed: batch.measure_baseline(seed, _timeline(si_config), plant_config()).result.mean_cp
         for seed in FRESH_SEEDS
     }
     gains = []
+    evolution = []
+    seed_j, seed_name = best_gated_seed_j(mimo_config, baselines)
+    print(f"best_gated_seed_j_fresh: {seed_j:.4f}")
+    print(f"best_gated_seed: {seed_name}")
     with tempfile.TemporaryDirectory() as scratch:
         for seed in range(1, args.campaigns + 1):
             si_law, si_cost, si_n = best_law(si_config, seed, Path(scratch))
@@ -109,6 +137,7 @@ def main() -> None:
             si_fresh = fresh_j(si_law, si_config, baselines)
             mimo_fresh = fresh_j(mimo_law, mimo_config, baselines)
             gains.append(mimo_fresh - si_fresh)
+            evolution.append(mimo_fresh - seed_j)
             print(f"campaign_{seed}_si_best_j_campaign: {si_cost:.4f}")
             print(f"campaign_{seed}_si_best_j_fresh: {si_fresh:.4f}")
             print(f"campaign_{seed}_mimo_best_j_campaign: {mimo_cost:.4f}")
@@ -118,8 +147,10 @@ def main() -> None:
             print(f"campaign_{seed}_mimo_law: {simplified_expression(mimo_law)}")
             sys.stdout.flush()
     print(f"budget_generations_x_population: {args.generations}x{args.population}")
-    print(f"mimo_bistable_gain: {float(np.median(gains)):+.4f}")
-    print(f"mimo_bistable_gain_worst: {max(gains):+.4f}")
+    suffix = "_si_seed_only" if si_only else ""
+    print(f"mimo_bistable_gain{suffix}: {float(np.median(gains)):+.4f}")
+    print(f"mimo_bistable_gain{suffix}_worst: {max(gains):+.4f}")
+    print(f"mimo_bistable_evolution_gain_over_best_gated_seed{suffix}: {float(np.median(evolution)):+.4f}")
     print(f"bistable_wall_s: {time.perf_counter() - started:.0f}")
 
 
