@@ -24,10 +24,16 @@ _MA = L.MA
 _NS = L.NS
 _NL = L.NL
 _LMA = L.LMA
-_LEFT = L.LEFT
-_RIGHT = L.RIGHT
-_TOP = L.TOP
-_BOTTOM = L.BOTTOM
+_LEFT = np.array(L.LEFT, dtype=np.int64)
+_RIGHT = np.array(L.RIGHT, dtype=np.int64)
+_TOP = np.array(L.TOP, dtype=np.int64)
+_BOTTOM = np.array(L.BOTTOM, dtype=np.int64)
+_INV_MA = 1.0 / L.MA  # what 1.0 / count gives once the window is full (the same bits)
+_INV_LMA = 1.0 / L.LMA
+_INV_LEFT = 1.0 / len(L.LEFT)
+_INV_RIGHT = 1.0 / len(L.RIGHT)
+_INV_TOP = 1.0 / len(L.TOP)
+_INV_BOTTOM = 1.0 / len(L.BOTTOM)
 _GUARD = GUARD_MIN_TICKS
 
 
@@ -87,7 +93,10 @@ def set_calibration(
 
 
 def set_pitot(state: KernelState, channel: int, gain_pa_per_v: float, zero_v: float) -> None:
-    """Average volts[channel] over every window: q = gain * (mean volts - zero) (ARCHITECTURE.md)."""
+    """Average volts[channel] over every window: q = gain * (mean volts - zero) (ARCHITECTURE.md).
+
+    Every ``volts`` given to ``tick`` must then hold that channel (the loop's full read buffer).
+    """
     if channel < L.NS:
         raise ValueError(
             f"Pitot channel {channel} is a sensor channel; give its index after the {L.NS} sensors"
@@ -161,21 +170,19 @@ def _rebuild_suffix(sf: NDArray[np.float64], ring: int, pos: int, window: int) -
 @kernel_jit_inline
 def _group_difference(sf: NDArray[np.float64], base: int, index: int) -> float:
     """Mean of ``sf[base + tap]`` over the left (index 0) or top (1) taps minus the right or bottom."""
-    if index == 0:
-        plus = 0.0
-        minus = 0.0
-        for t in _LEFT:
-            plus += sf[base + t]
-        for t in _RIGHT:
-            minus += sf[base + t]
-        return plus / len(_LEFT) - minus / len(_RIGHT)
     plus = 0.0
     minus = 0.0
-    for t in _TOP:
-        plus += sf[base + t]
-    for t in _BOTTOM:
-        minus += sf[base + t]
-    return plus / len(_TOP) - minus / len(_BOTTOM)
+    if index == 0:
+        for t in range(_LEFT.shape[0]):
+            plus += sf[base + _LEFT[t]]
+        for t in range(_RIGHT.shape[0]):
+            minus += sf[base + _RIGHT[t]]
+        return plus * _INV_LEFT - minus * _INV_RIGHT
+    for t in range(_TOP.shape[0]):
+        plus += sf[base + _TOP[t]]
+    for t in range(_BOTTOM.shape[0]):
+        minus += sf[base + _BOTTOM[t]]
+    return plus * _INV_TOP - minus * _INV_BOTTOM
 
 
 @kernel_jit_inline
@@ -183,10 +190,11 @@ def _update_long_means(sf: NDArray[np.float64], si: NDArray[np.int64]) -> None:
     """1 s window-exact means of the raw-Cp group differences (same suffix + prefix scheme, LMA samples)."""
     pos = si[L.I_LONG_POS]
     count = si[L.I_LONG_COUNT]
+    inverse = _INV_LMA
     if count < _LMA:
         count += 1
         si[L.I_LONG_COUNT] = count
-    inverse = 1.0 / count
+        inverse = 1.0 / count
     after = pos + 1 if pos + 1 < _LMA else 0
     for g in range(L.N_GROUP_SIGNALS):
         value = _group_difference(sf, L.F_CP, g)
@@ -217,10 +225,11 @@ def _update_signals(
     """
     pos = si[L.I_POS]
     count = si[L.I_COUNT]
+    inverse = _INV_MA
     if count < _MA:
         count += 1
         si[L.I_COUNT] = count
-    inverse = 1.0 / count
+        inverse = 1.0 / count
     after = pos + 1 if pos + 1 < _MA else 0
     cp_sum = 0.0
     nonfinite = False
