@@ -27,6 +27,7 @@ COMMANDS: tuple[str, ...] = (
     "learner.cli.report",
     "learner.cli.status",
     "learner.cli.sweep",
+    "learner.cli.rig",
     "learner.cli.loop",
 )
 """Modules of the ``lgpc`` commands, in the order ``lgpc --help`` lists them."""

@@ -1,0 +1,1 @@
+"""Operating a loop from the command line (``lgpc rig``): a session, laws, replays, zeros, tap checks."""
