@@ -9,13 +9,12 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import tomllib
-from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from learner.errors import ConfigError
+from learner.validation import format_validation_error
 from protocol.law import OPERATOR_NAMES, check_input_names, check_operator_names
 
 Probability = Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)]
@@ -230,9 +229,42 @@ class TracesConfig(_Section):
 
 
 class PlantSection(_Section):
-    """Simulated-plant overrides for batch evaluators (names of sim_plant.config.PlantConfig)."""
+    """The simulated plant of batch evaluators: a file and variant, then overrides (PlantConfig names).
 
-    overrides: dict[str, Any] = Field(default_factory=dict)
+    ``file`` (a TOML with a ``[plant]`` table and ``[plant.variants.NAME]`` tables) and
+    ``variant`` are resolved when the configuration is loaded: their values join
+    ``overrides`` (which win) and ``source`` records where they came from, so a stored
+    campaign keeps the plant it started with even if the file changes.
+    """
+
+    file: str | None = Field(
+        None, description="plant TOML ([plant], [plant.variants.NAME]); resolved at load"
+    )
+    variant: str = Field("default", description="variant of file (or a built-in: default, bistable)")
+    overrides: dict[str, Any] = Field(
+        default_factory=dict, description="PlantConfig keys: lgpc config --plant"
+    )
+    source: str = Field("", description="where file/variant values came from (set when resolved)")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _resolve_file_and_variant(cls, data: Any) -> Any:
+        if not isinstance(data, dict) or (
+            data.get("file") is None and data.get("variant", "default") == "default"
+        ):
+            return data
+        from learner.plant_config import plant_differences
+
+        file, variant = data.get("file"), str(data.get("variant", "default"))
+        user = data.get("overrides", {})
+        if not isinstance(user, dict):
+            return data
+        try:
+            merged = {**plant_differences(file, variant), **user}
+        except ConfigError as exc:
+            raise ValueError(str(exc)) from None
+        rest = {k: v for k, v in data.items() if k not in ("file", "variant", "overrides", "source")}
+        return {**rest, "overrides": merged, "source": f"{file or 'built-in'} variant {variant}"}
 
     @field_validator("overrides")
     @classmethod
@@ -241,8 +273,10 @@ class PlantSection(_Section):
 
         try:
             PlantConfig().with_overrides(**value)
-        except (ValidationError, TypeError, ValueError) as exc:
-            raise ValueError(f"plant override rejected: {_first_line(exc)}") from None
+        except ValidationError as exc:
+            from learner.plant_keys import format_plant_error
+
+            raise ValueError(format_plant_error(exc, "", ".")) from None
         return value
 
 
@@ -287,42 +321,14 @@ class CampaignConfig(_Section):
         return json.dumps(self.model_dump(mode="json"), sort_keys=True)
 
 
-def _first_line(exc: BaseException) -> str:
-    if isinstance(exc, ValidationError):
-        return format_validation_error(exc, prefix="plant.overrides", unknown_hint=PLANT_KEYS_HINT)
-    return str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-
-
-CAMPAIGN_KEYS_HINT = "`lgpc config --preset NAME` lists every key"
-PLANT_KEYS_HINT = "`lgpc config --plant` lists every plant key with its unit"
-
-
-def format_validation_error(
-    exc: ValidationError, prefix: str = "", separator: str = ".", unknown_hint: str = CAMPAIGN_KEYS_HINT
-) -> str:
-    """One line for any pydantic error: ``section.key: what is wrong (got VALUE)``, problems joined by ``; ``.
-
-    Unknown keys are named as such with where to find the right ones; no pydantic URL or dump.
-    """
-    problems = []
-    for error in exc.errors():
-        location = ".".join(str(part) for part in error["loc"] if part != "__root__")
-        if prefix:
-            location = f"{prefix}{separator}{location}" if location else prefix
-        message = str(error["msg"])
-        kind = error["type"]
-        if kind == "extra_forbidden":
-            message = f"unknown key; check the spelling ({unknown_hint})"
-        elif kind == "missing":
-            message = "missing; add this key"
-        else:
-            if message.startswith("Value error, "):
-                message = message[len("Value error, ") :]
-            given = error.get("input")
-            if isinstance(given, bool | int | float | str) and kind != "value_error":
-                message = f"{message} (got {given!r})"
-        problems.append(f"{location or 'config'}: {message}")
-    return "; ".join(problems)
+def _campaign_keys() -> list[str]:
+    """Every key of a campaign configuration (for "did you mean" on a misspelt one)."""
+    keys = list(CampaignConfig.model_fields)
+    for field in CampaignConfig.model_fields.values():
+        annotation = field.annotation
+        if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+            keys += list(annotation.model_fields)
+    return keys
 
 
 def merge_tables(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
@@ -341,21 +347,9 @@ def validate_config(data: dict[str, Any], source: str = "config") -> CampaignCon
     try:
         return CampaignConfig.model_validate(data)
     except ValidationError as exc:
-        raise ConfigError(f"{source} is invalid: {format_validation_error(exc)}") from None
-
-
-def read_toml(path: str | Path) -> dict[str, Any]:
-    """Read a TOML file; raise ConfigError for a missing file or bad syntax."""
-    file = Path(path)
-    if not file.is_file():
-        raise ConfigError(f"config file {str(file)!r} does not exist")
-    try:
-        with file.open("rb") as handle:
-            return tomllib.load(handle)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"config file {str(file)!r} is not valid TOML: {exc}") from None
-    except OSError as exc:
-        raise ConfigError(f"cannot read config file {str(file)!r}: {exc.strerror}") from None
+        raise ConfigError(
+            f"{source} is invalid: {format_validation_error(exc, known=_campaign_keys())}"
+        ) from None
 
 
 def toml_dumps(data: dict[str, Any]) -> str:

@@ -12,8 +12,9 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from learner.config import PLANT_KEYS_HINT, format_validation_error, read_toml
 from learner.errors import ConfigError
+from learner.plant_keys import format_plant_error
+from learner.validation import read_toml
 from sim_plant.config import BUILTIN_VARIANTS, PlantCatalog, PlantConfig
 
 
@@ -26,17 +27,13 @@ def plant_catalog(table: Mapping[str, Any], source: str) -> PlantCatalog:
     try:
         base = PlantConfig.model_validate(data)
     except ValidationError as exc:
-        raise ConfigError(
-            f"{source}: {format_validation_error(exc, 'plant', '.', PLANT_KEYS_HINT)}"
-        ) from None
+        raise ConfigError(f"{source}: {format_plant_error(exc, 'plant', '.')}") from None
     for name, overrides in variants.items():
         try:
             base.with_overrides(**overrides)
         except ValidationError as exc:
             prefix = f"plant.variants.{name}"
-            raise ConfigError(
-                f"{source}: {format_validation_error(exc, prefix, '.', PLANT_KEYS_HINT)}"
-            ) from None
+            raise ConfigError(f"{source}: {format_plant_error(exc, prefix, '.')}") from None
     return PlantCatalog(base=base, variants=variants)
 
 
@@ -48,7 +45,10 @@ def resolve_plant(
 ) -> PlantConfig:
     """The plant of ``variant`` in the ``[plant]`` table of ``path`` (defaults if None), then overrides."""
     source = f"plant file {str(path)!r}" if path is not None else "the plant defaults"
-    catalog = PlantCatalog() if path is None else plant_catalog(read_toml(path).get("plant", {}), source)
+    if path is None:
+        catalog = PlantCatalog()
+    else:
+        catalog = plant_catalog(read_toml(path, "plant file").get("plant", {}), source)
     if variant not in catalog.variants and variant not in BUILTIN_VARIANTS:
         raise ConfigError(
             f"unknown plant variant {variant!r} in {source}; known variants: {', '.join(catalog.names)}"
@@ -59,5 +59,16 @@ def resolve_plant(
             config = config.with_overrides(**overrides)
         except ValidationError as exc:
             prefix, separator = override_prefix.rstrip(), " " if override_prefix.endswith(" ") else "."
-            raise ConfigError(format_validation_error(exc, prefix, separator, PLANT_KEYS_HINT)) from None
+            raise ConfigError(format_plant_error(exc, prefix, separator)) from None
     return config
+
+
+def plant_differences(path: str | Path | None, variant: str = "default") -> dict[str, Any]:
+    """The keys of the resolved plant that differ from the defaults (lists as lists)."""
+    resolved = resolve_plant(path, variant).model_dump()
+    defaults = PlantConfig().model_dump()
+    return {
+        name: list(value) if isinstance(value, tuple) else value
+        for name, value in resolved.items()
+        if value != defaults[name]
+    }

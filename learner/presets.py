@@ -9,8 +9,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from learner.config import CampaignConfig, merge_tables, read_toml, toml_dumps, validate_config
+from learner.config import CampaignConfig, merge_tables, toml_dumps, validate_config
 from learner.errors import ConfigError
+from learner.validation import read_toml
 
 HARMONICS = [f"h{j}" for j in range(1, 10)]
 FLUCTUATIONS = [f"s'{i}" for i in range(1, 13)]
@@ -145,8 +146,14 @@ def preset_toml(name: str) -> str:
 
 
 def load_config(path: str | Path | None = None, preset: str | None = None) -> CampaignConfig:
-    """A preset's defaults, overridden by a TOML file (which may itself name the preset)."""
+    """A preset's defaults, overridden by a TOML file (which may itself name the preset).
+
+    A relative ``[plant] file`` is taken from the config file's folder.
+    """
     data: dict[str, Any] = read_toml(path) if path is not None else {}
+    plant = data.get("plant")
+    if path is not None and isinstance(plant, dict) and isinstance(plant.get("file"), str):
+        data["plant"] = {**plant, "file": str(Path(path).parent / Path(plant["file"]).expanduser())}
     named = data.get("preset")
     if preset is not None and named is not None and str(named).lower() != preset.lower():
         raise ConfigError(f"--preset {preset} conflicts with preset = {named!r} in {path}; give one of them")

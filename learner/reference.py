@@ -122,8 +122,12 @@ def quality_check(
     from learner.store import CampaignStore
 
     config = preset_config(preset)
-    timeline = Timeline(config.timeline.settle_s, config.timeline.window_s, config.timeline.rest_s,
-                        config.timeline.baseline_window_s)
+    timeline = Timeline(
+        config.timeline.settle_s,
+        config.timeline.window_s,
+        config.timeline.rest_s,
+        config.timeline.baseline_window_s,
+    )
     reference = best_periodic_forcing(timeline, sweep_seeds)
     j_star = reference_on_seeds(reference, timeline, fresh_seeds)
     evaluator = InProcessEvaluator()

@@ -141,8 +141,16 @@ CREATE TABLE IF NOT EXISTS stops (
 
 
 TABLES = (
-    "meta", "runs", "laws", "generations", "individuals", "evaluations", "traces", "companion_results",
-    "rankings", "stops",
+    "meta",
+    "runs",
+    "laws",
+    "generations",
+    "individuals",
+    "evaluations",
+    "traces",
+    "companion_results",
+    "rankings",
+    "stops",
 )
 
 

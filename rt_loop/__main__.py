@@ -129,7 +129,18 @@ def make_daq(config: LoopConfig, rig: RigConfig) -> DaqBackend:
 
 
 def _config_error(exc: BaseException) -> int:
-    print(f"lgpc loop: configuration error:\n{exc}", file=sys.stderr)
+    if isinstance(exc, ValidationError):
+        from protocol.validation import format_validation_error
+
+        rig = exc.title == "RigConfig"
+        hint = "see systemd/rig.example.toml" if rig else "lgpc loop --print-config lists every key"
+        where = "rig file" if rig else "loop configuration"
+        message = f"{where}: {format_validation_error(exc, unknown_hint=hint)}"
+    elif isinstance(exc, OSError) and exc.filename:
+        message = f"cannot read {exc.filename}: {exc.strerror}"
+    else:
+        message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    print(f"lgpc loop: configuration error: {message}", file=sys.stderr)
     return EXIT_CONFIG
 
 

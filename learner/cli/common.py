@@ -121,12 +121,13 @@ def print_best(rows: list[dict[str, Any]], reference: float | None = None) -> No
     if not rows:
         print("no ranked law yet")
         return
-    print(f"best laws of generation {rows[0]['generation']}:")
-    for row in rows:
+    print(f"best laws of generation {rows[0]['generation']} (distinct actuations, best first):")
+    for number, row in enumerate(rows, start=1):
         spread = "" if row["cost_std"] is None else f" +- {row['cost_std']:.4f}"
         expression = row["simplified_expression"] or row["exact_expression"] or row["law_hash"]
         versus = "" if reference is None else f"  (J - J* = {row['cost'] - reference:+.4f})"
+        rank = "" if row["rank"] == number else f" (rank {row['rank']} of the generation)"
         print(
-            f"  {row['rank']:3d}. J = {row['cost']:.4f}{spread} over {row['n_evaluations']} evaluations"
-            f"{versus}  {expression}"
+            f"  {number:3d}. J = {row['cost']:.4f}{spread} over {row['n_evaluations']} evaluations"
+            f"{rank}{versus}  {expression}"
         )

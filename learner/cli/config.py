@@ -13,18 +13,27 @@ from learner.errors import ConfigError
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """The ``config`` subcommand and its options."""
     parser: argparse.ArgumentParser = subparsers.add_parser(
-        "config", help="print the default TOML of a preset"
+        "config", help="print the default TOML of a preset, or every plant key with its unit"
     )
-    parser.add_argument("--preset", required=True, metavar="NAME")
+    what = parser.add_mutually_exclusive_group(required=True)
+    what.add_argument("--preset", metavar="NAME", help="a campaign preset: every key with its default")
+    what.add_argument(
+        "--plant", action="store_true", help="every simulated-plant key with default, unit and meaning"
+    )
     parser.add_argument("--out", metavar="FILE", help="write it to FILE instead of stdout")
     return parser
 
 
 def run(args: argparse.Namespace) -> int:
-    """Print (or write) the preset's TOML."""
-    from learner.presets import preset_toml
+    """Print (or write) the preset's TOML, or the plant keys."""
+    if args.plant:
+        from learner.plant_keys import plant_keys_toml
 
-    text = preset_toml(args.preset)
+        text = plant_keys_toml()
+    else:
+        from learner.presets import preset_toml
+
+        text = preset_toml(args.preset)
     if args.out is None:
         sys.stdout.write(text)
         return 0

@@ -350,7 +350,7 @@ def _read_rig(path: str) -> Any:
 
     from pydantic import ValidationError
 
-    from learner.config import format_validation_error
+    from learner.validation import format_validation_error
     from protocol.rig import RigConfig
 
     try:

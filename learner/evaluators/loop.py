@@ -99,7 +99,9 @@ class LoopEvaluator:
             raise EvaluatorError("give at least one --loop tcp://HOST:PORT")
         for endpoint in endpoints:
             if not endpoint.startswith(("tcp://", "ipc://", "inproc://")):
-                raise EvaluatorError(f"--loop {endpoint!r}: give a ZeroMQ address such as tcp://127.0.0.1:5560")
+                raise EvaluatorError(
+                    f"--loop {endpoint!r}: give a ZeroMQ address such as tcp://127.0.0.1:5560"
+                )
         self.loops = [_Loop(endpoint) for endpoint in dict.fromkeys(endpoints)]
         self.description = "loop " + ", ".join(loop.endpoint for loop in self.loops)
         self._connect_timeout_s = connect_timeout_s
@@ -157,9 +159,16 @@ class LoopEvaluator:
             if index is not None:
                 self._adopted.add(index)
                 loop.outstanding[index] = str(pending)
-        self._log.info("loop_connected", endpoint=loop.endpoint, loop_id=welcome.loop_id, state=welcome.state,
-                       clock=welcome.clock, adopted=len(loop.outstanding), unacked=len(welcome.unacked),
-                       needs_baseline=loop.needs_baseline)
+        self._log.info(
+            "loop_connected",
+            endpoint=loop.endpoint,
+            loop_id=welcome.loop_id,
+            state=welcome.state,
+            clock=welcome.clock,
+            adopted=len(loop.outstanding),
+            unacked=len(welcome.unacked),
+            needs_baseline=loop.needs_baseline,
+        )
 
     def _check_rig(self, loop: _Loop, inputs: Sequence[str], max_instructions: int) -> None:
         welcome = loop.welcome
@@ -261,8 +270,9 @@ class LoopEvaluator:
         now = time.monotonic()
         if now - self._last_warning >= WARN_EVERY_S:
             self._last_warning = now
-            self._log.warning("no_loop_up", waiting_tasks=len(self._tasks),
-                              endpoints=[loop.endpoint for loop in self.loops])
+            self._log.warning(
+                "no_loop_up", waiting_tasks=len(self._tasks), endpoints=[loop.endpoint for loop in self.loops]
+            )
 
     def _dispatch(self) -> None:
         for loop in self.loops:
@@ -275,8 +285,11 @@ class LoopEvaluator:
                 if not targets or any(loop.outstanding or loop.rebaselining for loop in targets):
                     return
             else:
-                free = [loop for loop in self.loops
-                        if loop.up and not loop.needs_baseline and len(loop.outstanding) < loop.depth]
+                free = [
+                    loop
+                    for loop in self.loops
+                    if loop.up and not loop.needs_baseline and len(loop.outstanding) < loop.depth
+                ]
                 if not free:
                     return
                 targets = [min(free, key=lambda loop: len(loop.outstanding))]
@@ -303,8 +316,13 @@ class LoopEvaluator:
                 self._send_baseline(loop, task, name)
             else:
                 timeline = task.timeline
-                loop.client.submit(task.law, settle_s=timeline.settle_s, window_s=timeline.window_s,
-                                   record_trace=task.short_trace_samples > 0 or task.full_trace, eval_id=name)
+                loop.client.submit(
+                    task.law,
+                    settle_s=timeline.settle_s,
+                    window_s=timeline.window_s,
+                    record_trace=task.short_trace_samples > 0 or task.full_trace,
+                    eval_id=name,
+                )
         except LoopRejectedError as exc:
             code = exc.code.value
             if code in RETRYABLE and task.kind != "baseline":
@@ -325,8 +343,12 @@ class LoopEvaluator:
 
     def _send_baseline(self, loop: _Loop, task: EvaluationTask, name: str) -> None:
         timeline = task.timeline
-        loop.client.baseline(timeline.baseline_window_s, settle_s=timeline.settle_s,
-                             trace_s=task.short_trace_samples / SAMPLE_RATE_HZ, eval_id=name)
+        loop.client.baseline(
+            timeline.baseline_window_s,
+            settle_s=timeline.settle_s,
+            trace_s=task.short_trace_samples / SAMPLE_RATE_HZ,
+            eval_id=name,
+        )
         loop.needs_baseline = False
 
     def _rebaseline(self, loop: _Loop) -> None:
@@ -376,8 +398,13 @@ class LoopEvaluator:
         if index is None or index not in loop.outstanding:
             return
         del loop.outstanding[index]
-        self._log.warning("evaluation_dropped", endpoint=loop.endpoint, index=index,
-                          code=notice.code.value, message=notice.message)
+        self._log.warning(
+            "evaluation_dropped",
+            endpoint=loop.endpoint,
+            index=index,
+            code=notice.code.value,
+            message=notice.message,
+        )
         if index in self._baselines:
             self._baselines[index].waiting.discard(loop.endpoint)
         elif index in self._tasks:

@@ -93,7 +93,7 @@ def _pick(entries: list[dict[str, Any]], pick: str | None, path: Path) -> dict[s
 def _spec(data: Any, where: str) -> LawSpec:
     from pydantic import ValidationError
 
-    from learner.config import format_validation_error
+    from learner.validation import format_validation_error
 
     try:
         return LawSpec.model_validate(data)

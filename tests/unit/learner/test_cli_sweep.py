@@ -58,7 +58,10 @@ def test___sweep___writes_csv_and_figure_and_says_where(
         (["--variant", "nope"], "unknown plant variant"),
         (["--set", "nonsense"], "NAME=VALUE"),
         (["--set", "tau_c_s=-1"], "--set tau_c_s: Input should be greater than 0 (got -1)"),
-        (["--set", "e_n=0.009"], "--set e_n: unknown key; check the spelling"),
+        (
+            ["--set", "e_n=0.009"],
+            "--set e_n: unknown key; did you mean electronic_noise_cp (the model's e_n)?",
+        ),
         (["--cases", "all", "--duties", "120"], "not in (0, 1)"),
         (["--cases", "all", "--st-min", "3", "--st-max", "1"], "empty"),
     ],

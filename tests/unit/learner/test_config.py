@@ -70,7 +70,11 @@ def test___unknown_key___is_an_error_naming_it(data: dict[str, Any], named: str)
         ("timeline", {"window_s": -1.0}, "timeline.window_s"),
         ("stopping", {"generations": 0}, "no stopping criterion bounds the campaign"),
         ("refinements", {"harmonic_equivalence": "maybe"}, "refinements.harmonic_equivalence"),
-        ("plant", {"overrides": {"ps_barr": 4.0}}, "plant override rejected"),
+        (
+            "plant",
+            {"overrides": {"ps_barr": 4.0}},
+            "plant.overrides: ps_barr: unknown key; did you mean ps_bar?",
+        ),
     ],
 )
 def test___bad_value___is_an_error_saying_what_to_change(
