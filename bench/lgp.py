@@ -83,6 +83,52 @@ def main() -> None:
         times.append(time.perf_counter() - start)
     print(f"simplified_expression_median_ms: {np.median(times) * 1e3:.2f}")
     print(f"simplified_expression_max_ms: {np.max(times) * 1e3:.1f}")
+    bounded_rendering()
+
+
+SLOW_LAWS = 60
+UNBOUNDED_CAP_S = 30.0
+
+
+def bounded_rendering() -> None:
+    """Rendering of slow laws (MIMO-like: 20..50 instructions, four outputs) within the budget."""
+    from learner.lgp.rendering import DEFAULT_BUDGET_S, BoundedRenderer
+
+    rng = np.random.default_rng(3)
+    shape = LawShape(
+        inputs=tuple(f"s'{i}" for i in range(1, 13)),
+        constants=tuple(campaign_constants(rng)),
+        n_outputs=4,
+        min_instructions=20,
+        max_instructions=50,
+    )
+    laws = [random_law(rng, shape) for _ in range(SLOW_LAWS)]
+    times = []
+    with BoundedRenderer(DEFAULT_BUDGET_S) as renderer:
+        renderer.simplified(laws[0])  # the worker's start (sympy import) outside the timing
+        renderer.cut_off.clear()
+        for law in laws:
+            start = time.perf_counter()
+            renderer.simplified(law)
+            times.append(time.perf_counter() - start)
+        cut = list(renderer.cut_off)
+    worst = max(times)
+    print(f"render_budget_s: {DEFAULT_BUDGET_S:g}")
+    print(f"render_worst_law_s: {worst:.2f}")
+    print(f"render_median_law_s: {np.median(times):.3f}")
+    print(f"render_cut_off_laws: {len(cut)} of {SLOW_LAWS}")
+    print(f"render_worst_over_budget: {worst / DEFAULT_BUDGET_S:.2f}")
+    slow = [law for law in laws if law.content_hash() in cut][:3]
+    if slow:
+        unbounded = []
+        with BoundedRenderer(UNBOUNDED_CAP_S) as renderer:
+            renderer.simplified(laws[0])
+            for law in slow:
+                start = time.perf_counter()
+                renderer.simplified(law)
+                unbounded.append(time.perf_counter() - start)
+        capped = f" (cap {UNBOUNDED_CAP_S:g} s)" if max(unbounded) >= UNBOUNDED_CAP_S else ""
+        print(f"render_unbounded_worst_of_{len(slow)}_cut_off_laws_s: {max(unbounded):.1f}{capped}")
 
 
 if __name__ == "__main__":

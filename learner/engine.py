@@ -567,19 +567,42 @@ class Campaign:
 
 
 def render_pending_expressions(store: CampaignStore, hashes: list[str] | None = None) -> int:
-    """Render exact and simplified expressions of laws that lack them (all, or the given hashes)."""
-    from learner.lgp import exact_expression, simplified_expression
+    """Render exact and simplified expressions of laws that lack them (all, or the given hashes).
+
+    Simplification runs in a worker bounded per law (learner.lgp.rendering); a law past the
+    budget keeps its exact form with rounded constants, and a warning says how many.
+    """
+    from learner.lgp import exact_expression
+    from learner.lgp.rendering import BoundedRenderer
+    from learner.logs import get_logger
+
+    log = get_logger("lgpc.render")
 
     pending = store.laws_without_expressions()
     if hashes is not None:
         wanted = set(hashes)
         pending = [(h, text) for h, text in pending if h in wanted]
+    if not pending:
+        return 0
     rendered = []
-    for law_hash, text in pending:
-        law = LawSpec.model_validate_json(text)
-        rendered.append((law_hash, exact_expression(law), simplified_expression(law)))
-    if rendered:
-        store.set_expressions(rendered)
+    unsimplified: list[str] = []
+    with BoundedRenderer() as renderer:
+        for law_hash, text in pending:
+            law = LawSpec.model_validate_json(text)
+            shown = renderer.simplified(law)
+            if not shown.simplified:
+                unsimplified.append(law_hash)
+                log.warning("expression_not_simplified", law=law_hash[:12], reason=shown.reason)
+            rendered.append((law_hash, exact_expression(law), shown.text))
+        budget = renderer.budget_s
+    store.set_expressions(rendered)
+    if unsimplified:
+        log.warning(
+            "expressions_not_simplified",
+            n=len(unsimplified),
+            budget_s=budget,
+            hint="shown in exact form; raise lgpc --render-budget-s to simplify them",
+        )
     return len(rendered)
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import signal
 import sys
 from collections.abc import Sequence
@@ -47,6 +48,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--log-json", action="store_true", default=None, help="JSON log lines even on a terminal"
     )
+    parser.add_argument(
+        "--render-budget-s",
+        type=float,
+        metavar="S",
+        help="seconds of sympy simplification per law before its exact form is shown (default 1)",
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for module in command_modules():
@@ -64,6 +71,11 @@ def run(argv: Sequence[str]) -> int:
     """Parse and dispatch; a LearnerError becomes one clear message and exit status 2."""
     args = build_parser().parse_args(list(argv))
     args.argv = list(argv)
+    if args.render_budget_s is not None:
+        if not args.render_budget_s > 0:
+            print("lgpc: error: --render-budget-s must be a positive number of seconds", file=sys.stderr)
+            return 2
+        os.environ["LGPC_RENDER_BUDGET_S"] = repr(args.render_budget_s)
     from learner.logs import configure_logging
 
     configure_logging(args.log_level, True if args.log_json else None)

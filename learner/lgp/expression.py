@@ -77,6 +77,16 @@ def simplified_expression(
     return _join_outputs(outputs, [])
 
 
+def display_exact_expression(law: LawSpec, digits: int = 3) -> str:
+    """The exact form with constants rounded to ``digits``: what is shown when sympy is not used."""
+    return _render(law_dag(law), law, _display_number(digits), "0", MAX_INLINE_NODES)
+
+
+def warm_sympy() -> None:
+    """Import sympy and build its printer (a worker does this before its first law)."""
+    _printer_class()
+
+
 def program_listing(law: LawSpec) -> list[str]:
     """One line per instruction, ``r := a op b`` in input/output/constant names; '#' marks dead code."""
     names = _register_names(law)

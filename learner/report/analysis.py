@@ -51,9 +51,9 @@ def law_expression(info: LawInfo) -> str:
     if info.simplified_expression:
         return info.simplified_expression
     try:
-        from learner.lgp import simplified_expression
+        from learner.lgp.rendering import shared_renderer
 
-        return str(simplified_expression(info.law))
+        return shared_renderer().simplified(info.law).text
     except Exception:  # display only: fall back to the exact text or the hash
         return info.exact_expression or info.law_hash[:12]
 
