@@ -29,6 +29,7 @@ COMMANDS: tuple[str, ...] = (
     "learner.cli.status",
     "learner.cli.sweep",
     "learner.cli.rig",
+    "learner.cli.traces",
     "learner.cli.loop",
 )
 """Modules of the ``lgpc`` commands, in the order ``lgpc --help`` lists them."""

@@ -116,8 +116,10 @@ def run_campaign(args: argparse.Namespace, config: Any, seed: int, evaluator: An
     return 0
 
 
-def print_best(rows: list[dict[str, Any]], reference: float | None = None) -> None:
-    """The ranked laws of the last generation, one line each (with J - J* when given)."""
+def print_best(
+    rows: list[dict[str, Any]], reference: float | None = None, timings: dict[str, Any] | None = None
+) -> None:
+    """The ranked laws of the last generation, one line each (J - J* and a timing line when given)."""
     if not rows:
         print("no ranked law yet")
         return
@@ -131,3 +133,6 @@ def print_best(rows: list[dict[str, Any]], reference: float | None = None) -> No
             f"  {number:3d}. J = {row['cost']:.4f}{spread} over {row['n_evaluations']} evaluations"
             f"{rank}{versus}  {expression}"
         )
+        timing = (timings or {}).get(row["law_hash"])
+        if timing is not None:
+            print(f"       timing: {timing.line()}")

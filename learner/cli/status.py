@@ -23,6 +23,7 @@ def run(args: argparse.Namespace) -> int:
     from learner.engine import render_pending_expressions
     from learner.export import best_laws
     from learner.store import CampaignStore
+    from learner.timing import campaign_timing, law_timings
 
     store = CampaignStore(args.campaign, create=False)
     try:
@@ -45,8 +46,12 @@ def run(args: argparse.Namespace) -> int:
             )
         if stops:
             print(f"stopped after generation {stops[0]['generation']}: {stops[0]['reason']}")
-        render_pending_expressions(store, [row["law_hash"] for row in best_laws(store, args.top)])
-        print_best(best_laws(store, args.top))
+        best = best_laws(store, args.top)
+        render_pending_expressions(store, [row["law_hash"] for row in best])
+        overall = campaign_timing(store)
+        if overall is not None:
+            print(f"timing of every window: {overall.line()}")
+        print_best(best_laws(store, args.top), timings=law_timings(store, [row["law_hash"] for row in best]))
     finally:
         store.close()
     return 0

@@ -71,6 +71,7 @@ def _write(data: CampaignData, out: Path, sweep: list[SweepCase] | None) -> Path
         _energetics(best, ref, out),
         _sensors(data, best, generator, out),
         _sweep_section(sweep, out),
+        _timing_section(data, best),
     ]
     summary = _summary(data, learn, best, ref)
     index = out / "index.html"
@@ -362,6 +363,45 @@ def _sweep_section(sweep: list[SweepCase] | None, out: Path) -> Section:
         round(best.j_mean, 4),
         round(best.j_std, 4),
         round(1e3 * best.c_mu_mean, 3),
+    )
+    section.table(table)
+    return section
+
+
+def _timing_section(data: CampaignData, best: list[A.BestLaw]) -> Section:
+    """Tick timing of the windows: the campaign's and each best law's (learner.timing)."""
+    from learner.store import CampaignStore
+    from learner.timing import campaign_timing, law_timings
+
+    section = Section("Timing of the evaluation windows")
+    store = CampaignStore(data.path, create=False)
+    try:
+        overall = campaign_timing(store)
+        per_law = law_timings(store, [b.law_hash for b in best])
+    finally:
+        store.close()
+    if overall is None:
+        section.paragraph("No window was measured.", missing=True)
+        return section
+    table = Table(
+        ["", "windows", "rejected", "lateness p99.9 (us, worst)", "lateness max (us)", "missed", "clock"]
+    )
+    rows = [("every window", overall)] + [
+        (b.label, per_law[b.law_hash]) for b in best if b.law_hash in per_law
+    ]
+    for label, t in rows:
+        table.add(
+            label,
+            t.windows,
+            t.rejected,
+            round(t.lateness_p999_max_us),
+            round(t.lateness_max_us),
+            t.missed_deadlines,
+            t.clock,
+        )
+    section.paragraph(
+        "Rejected windows were invalid (missed deadlines, late samples, bad sensors) and re-run; "
+        "lateness is the loop's wake-up lateness per tick, worst p99.9 over the windows."
     )
     section.table(table)
     return section

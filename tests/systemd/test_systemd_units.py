@@ -66,7 +66,14 @@ def test___loop_unit___notify_watchdog_realtime_limits_and_valves_off_after_stop
     assert "CPUSchedulingPolicy" not in service
     (start,) = service["ExecStart"]
     assert start.split() == [
-        "/usr/local/bin/lgpc", "loop", "--config", LOOP_PATH, "--rig", RIG_PATH, "--daq", "nidaqmx"
+        "/usr/local/bin/lgpc",
+        "loop",
+        "--config",
+        LOOP_PATH,
+        "--rig",
+        RIG_PATH,
+        "--daq",
+        "nidaqmx",
     ]
     (stop_post,) = service["ExecStopPost"]
     assert stop_post.split() == ["/usr/local/bin/lgpc", "valves-off", "--rig", RIG_PATH]

@@ -119,7 +119,11 @@ def parse(argv: list[str]) -> argparse.Namespace:
 
 
 def test___every_unit___has_a_start_command() -> None:
-    assert [path.name for path in UNITS] == ["lgpc-learner@.service", "lgpc-loop.service"]
+    assert [path.name for path in UNITS] == [
+        "lgpc-learner@.service",
+        "lgpc-loop.service",
+        "lgpc-traces-prune.service",
+    ]
     for path in UNITS:
         assert any(key == "ExecStart" for key, _ in unit_commands(path)), path.name
 

@@ -42,7 +42,7 @@ unit_dir="$work/etc/systemd/system"
 mkdir -p "$unit_dir"
 
 units=()
-for source in "$repo"/systemd/*.service; do
+for source in "$repo"/systemd/*.service "$repo"/systemd/*.timer; do
     name="$(basename "$source")"
     sed "s|$installed_bin|$lgpc_bin|g" "$source" > "$unit_dir/$name"
     if grep -q "$installed_bin" "$unit_dir/$name"; then

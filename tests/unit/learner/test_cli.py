@@ -139,6 +139,8 @@ def test___campaign_export_and_status___work_together(
     assert main(["status", str(store)]) == 0
     out = capsys.readouterr().out
     assert "seed 4" in out and "generation 2: best J" in out and "2 runs" in out
+    assert "timing of every window: " in out and "windows rejected" in out
+    assert "       timing: " in out and "lateness p99.9 <= " in out
 
 
 def test___report___without_the_reports_module_is_a_clear_error(
