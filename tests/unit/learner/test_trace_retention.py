@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -49,7 +50,7 @@ def test___dry_run___deletes_nothing(tmp_path: Path) -> None:
     ("kwargs", "message"),
     [({}, "give --max-age-days, --max-gib or both"), ({"max_age_days": 0}, "must be positive")],
 )
-def test___bad_settings___clear_errors(tmp_path: Path, kwargs: dict[str, float], message: str) -> None:
+def test___bad_settings___clear_errors(tmp_path: Path, kwargs: dict[str, Any], message: str) -> None:
     with pytest.raises(ConfigError, match=message):
         prune_traces(tmp_path, **kwargs)
 
