@@ -81,6 +81,12 @@ def _parser() -> argparse.ArgumentParser:
         help="any LoopConfig key (value parsed as JSON when it parses, else a string); repeatable",
     )
     loop.add_argument("--print-config", action="store_true", help="print the merged configuration and exit")
+    loop.add_argument(
+        "--check-realtime",
+        action="store_true",
+        help="measure this host's empty loop (--check-seconds) and say which window settings it holds",
+    )
+    loop.add_argument("--check-seconds", type=float, default=30.0, help="how long --check-realtime measures")
     off = commands.add_parser("valves-off", help="drive every valve line OFF through the DAQ and exit")
     off.add_argument("--rig", type=Path, help="rig configuration TOML (default rig if omitted)")
     off.add_argument("--daq", choices=("sim", "nidaqmx"), default="nidaqmx")
@@ -151,6 +157,10 @@ def run_loop(args: argparse.Namespace) -> int:
         rig = load_rig(config.rig_file)
     except (ValidationError, ValueError, OSError) as exc:
         return _config_error(exc)
+    if args.check_realtime:
+        from rt_loop.realtime_check import print_check
+
+        return print_check(config, args.check_seconds)
     if args.print_config:
         print(
             json.dumps({"loop": config.model_dump(mode="json"), "rig": rig.model_dump(mode="json")}, indent=2)
