@@ -70,11 +70,16 @@ class LoopRejectedError(LoopClientError):
         self.eval_id = eval_id
 
 
-def _new_socket(context: zmq.Context[Any], endpoint: str, server_key: bytes | None) -> zmq.Socket[Any]:
+def _new_socket(
+    context: zmq.Context[Any],
+    endpoint: str,
+    server_key: bytes | None,
+    client_keys: tuple[bytes, bytes] | None = None,
+) -> zmq.Socket[Any]:
     socket: zmq.Socket[Any] = context.socket(zmq.DEALER)
     socket.setsockopt(zmq.LINGER, 0)
     if server_key is not None:
-        public, secret = zmq.curve_keypair()
+        public, secret = client_keys if client_keys is not None else zmq.curve_keypair()
         socket.curve_serverkey = server_key
         socket.curve_publickey = public
         socket.curve_secretkey = secret
@@ -92,9 +97,10 @@ class _Heartbeat(threading.Thread):
         server_key: bytes | None,
         session: str,
         interval_s: float,
+        client_keys: tuple[bytes, bytes] | None = None,
     ) -> None:
         super().__init__(name="lgpc-loop-heartbeat", daemon=True)
-        self._socket = _new_socket(context, endpoint, server_key)
+        self._socket = _new_socket(context, endpoint, server_key, client_keys)
         self._session = session
         self._interval_s = interval_s
         self._stop_event = threading.Event()
@@ -140,6 +146,7 @@ class LoopClient:
         timeout_s: float = 10.0,
         heartbeat: bool = True,
         curve_server_key: bytes | None = None,
+        curve_client_keys: tuple[bytes, bytes] | None = None,
     ) -> None:
         self.client_id = client_id or f"learner-{uuid4().hex[:8]}"
         self.timeout_s = timeout_s
@@ -147,6 +154,7 @@ class LoopClient:
         self.dropped: list[Rejected] = []
         self._heartbeat_wanted = heartbeat
         self._server_key = curve_server_key
+        self._client_keys = curve_client_keys
         self._context: zmq.Context[Any] | None = None
         self._socket: zmq.Socket[Any] | None = None
         self._endpoint = ""
@@ -162,7 +170,7 @@ class LoopClient:
         """Open the DEALER socket to ``endpoint`` (ZeroMQ connects in the background)."""
         self.close()
         self._context = zmq.Context()
-        self._socket = _new_socket(self._context, endpoint, self._server_key)
+        self._socket = _new_socket(self._context, endpoint, self._server_key, self._client_keys)
         self._endpoint = endpoint
 
     def hello(self) -> Welcome:
@@ -348,7 +356,12 @@ class LoopClient:
             self._heartbeat.stop()
             self._heartbeat.join(timeout=2.0)
         self._heartbeat = _Heartbeat(
-            self._context, self._endpoint, self._server_key, welcome.session, welcome.heartbeat_interval_s
+            self._context,
+            self._endpoint,
+            self._server_key,
+            welcome.session,
+            welcome.heartbeat_interval_s,
+            self._client_keys,
         )
         self._heartbeat.start()
 

@@ -30,6 +30,7 @@ COMMANDS: tuple[str, ...] = (
     "learner.cli.sweep",
     "learner.cli.rig",
     "learner.cli.traces",
+    "learner.cli.keys",
     "learner.cli.loop",
 )
 """Modules of the ``lgpc`` commands, in the order ``lgpc --help`` lists them."""

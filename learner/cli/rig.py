@@ -77,6 +77,7 @@ def _connection_options(parser: argparse.ArgumentParser, lease: bool) -> None:
     parser.add_argument(
         "--server-key", metavar="FILE", help="the loop's CURVE public key (zmq.auth certificate)"
     )
+    parser.add_argument("--client-key", metavar="FILE", help="this client's CURVE .key_secret (lgpc keys)")
     if lease:
         parser.add_argument(
             "--take-lease",
@@ -101,17 +102,21 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _session(args: argparse.Namespace, lease: bool, allow_fault: bool = False) -> Any:
-    from learner.rig.session import connect, endpoint_default, load_server_key
+    from learner.curve_keys import read_key_pair, read_public_key
+    from learner.rig.session import connect, endpoint_default
 
     if args.timeout <= 0:
         raise ConfigError(f"--timeout {args.timeout:g}: give a positive number of seconds")
+    if args.client_key and not args.server_key:
+        raise ConfigError("--client-key needs --server-key (the loop's public key)")
     return connect(
         args.loop or endpoint_default(),
         args.timeout,
         lease=lease,
         take_lease=getattr(args, "take_lease", False),
         allow_fault=allow_fault,
-        server_key=load_server_key(args.server_key),
+        server_key=read_public_key(args.server_key) if args.server_key else None,
+        client_keys=read_key_pair(args.client_key) if args.client_key else None,
     )
 
 

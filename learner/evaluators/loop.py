@@ -94,7 +94,11 @@ class LoopEvaluator:
         connect_timeout_s: float = 10.0,
         request_timeout_s: float = 5.0,
         depth: int = 2,
+        curve_server_key: bytes | None = None,
+        curve_client_keys: tuple[bytes, bytes] | None = None,
     ) -> None:
+        self._curve_server_key = curve_server_key
+        self._curve_client_keys = curve_client_keys
         if not endpoints:
             raise EvaluatorError("give at least one --loop tcp://HOST:PORT")
         for endpoint in endpoints:
@@ -137,7 +141,12 @@ class LoopEvaluator:
     def _connect(self, loop: _Loop, timeout_s: float) -> None:
         from rt_loop.client import LoopClient, LoopClientError, LoopRejectedError
 
-        client = LoopClient(f"lgpc-{self._campaign_id[:24]}", timeout_s=timeout_s)
+        client = LoopClient(
+            f"lgpc-{self._campaign_id[:24]}",
+            timeout_s=timeout_s,
+            curve_server_key=self._curve_server_key,
+            curve_client_keys=self._curve_client_keys,
+        )
         try:
             client.connect(loop.endpoint)
             welcome = client.hello()

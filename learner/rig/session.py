@@ -15,7 +15,6 @@ import socket
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from learner.errors import LearnerError
@@ -50,19 +49,6 @@ def rig_client_id() -> str:
     """This host's ``lgpc rig`` client id (a crashed session's lease is taken back at once)."""
     host = "".join(c for c in socket.gethostname() if c.isalnum() or c in "._-")[:40] or "host"
     return f"lgpc-rig@{host}"
-
-
-def load_server_key(path: str | Path | None) -> bytes | None:
-    """The loop's CURVE public key from a ``zmq.auth`` certificate file (None: plain TCP)."""
-    if path is None:
-        return None
-    import zmq.auth
-
-    try:
-        public, _ = zmq.auth.load_certificate(str(path))
-    except (OSError, ValueError) as exc:
-        raise RigError(f"--server-key {path}: cannot read a CURVE public key ({exc})") from None
-    return public
 
 
 @dataclass
@@ -133,6 +119,7 @@ def connect(
     take_lease: bool = False,
     allow_fault: bool = False,
     server_key: bytes | None = None,
+    client_keys: tuple[bytes, bytes] | None = None,
 ) -> Iterator[RigSession]:
     """A session with the loop at ``endpoint``; with ``lease``, holding it (given back on exit).
 
@@ -146,7 +133,9 @@ def connect(
 
     if not _ENDPOINT.match(endpoint):
         raise RigError(f"--loop {endpoint!r}: give a ZeroMQ address such as tcp://HOST:5560 or ipc:///PATH")
-    client = LoopClient(rig_client_id(), timeout_s=timeout_s, curve_server_key=server_key)
+    client = LoopClient(
+        rig_client_id(), timeout_s=timeout_s, curve_server_key=server_key, curve_client_keys=client_keys
+    )
     client.connect(endpoint)
     session = RigSession(client, endpoint)
     try:
