@@ -267,3 +267,23 @@ def test___paced_loop___run_and_status(tmp_path: Path, capsys: pytest.CaptureFix
         status, out, _ = lgpc(capsys, "rig", "status", "--loop", paced.endpoint)
         assert status == 0 and "software clock" in out
         assert "window ticks since start: 1600 ticks" in out  # 0.5 s baseline + 0.3 s law
+        commands = tmp_path / "c.csv"
+        commands.write_text("1\n1\n0\n0\n")
+        status, out, err = lgpc(
+            capsys,
+            "rig",
+            "replay",
+            str(commands),
+            "--loop",
+            paced.endpoint,
+            "--window-s",
+            "0.3",
+            "--settle-s",
+            "0.1",
+            "--no-trace",
+        )
+        assert status == 0 and "top 50.0 %" in out, err
+        status, out, err = lgpc(capsys, "rig", "check", "--seconds", "0.5", "--loop", paced.endpoint)
+        assert status == 0 and "all 16 taps ok" in out, err
+        status, out, err = lgpc(capsys, "rig", "watch", "--count", "1", "--loop", paced.endpoint)
+        assert status == 0 and "software clock" in out, err

@@ -184,5 +184,5 @@ def test___store_without_ranked_generations___page_says_what_is_missing(tmp_path
     store.close()
     index = write_report(tmp_path / "empty.db", tmp_path / "out")
     text = index.read_text(encoding="utf-8")
-    assert text.count('class="missing"') == 7
+    assert text.count('class="missing"') == 8  # one per section, the timing table's included
     assert not any((index.parent / name).exists() for name in FIGURES)
