@@ -355,7 +355,7 @@ class LoopEvaluator:
         loop.client.baseline(
             timeline.baseline_window_s,
             settle_s=timeline.settle_s,
-            trace_s=task.short_trace_samples / SAMPLE_RATE_HZ,
+            trace_s=min(task.short_trace_samples / SAMPLE_RATE_HZ, timeline.baseline_window_s),
             eval_id=name,
         )
         loop.needs_baseline = False

@@ -17,8 +17,8 @@ population = 8
 tournament = 3
 [timeline]
 settle_s = 0.05
-window_s = 1.0
-baseline_window_s = 1.0
+window_s = 0.5
+baseline_window_s = 0.5  # shorter than traces.short_s (1 s): the loop gets the window
 rest_s = 0.0
 [refinements]
 reevaluate_top = 1
