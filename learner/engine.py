@@ -768,17 +768,40 @@ def render_pending_expressions(store: CampaignStore, hashes: list[str] | None = 
 
 
 def pending_expressions(store: CampaignStore, hashes: list[str] | None = None) -> dict[str, tuple[str, str]]:
-    """(exact, simplified) of laws whose expressions the store lacks, rendered without writing them."""
-    from learner.lgp import exact_expression, simplified_expression
+    """(exact, simplified) of laws whose expressions the store lacks, rendered without writing them.
 
+    Simplification runs in a worker bounded per law (learner.lgp.rendering); a law past the
+    budget keeps its exact form with rounded constants, and a warning says how many.
+    """
+    from learner.lgp import exact_expression
+    from learner.lgp.rendering import BoundedRenderer
+    from learner.logs import get_logger
+
+    log = get_logger("lgpc.render")
     pending = store.laws_without_expressions()
     if hashes is not None:
         wanted = set(hashes)
         pending = [(h, text) for h, text in pending if h in wanted]
     rendered: dict[str, tuple[str, str]] = {}
-    for law_hash, text in pending:
-        law = LawSpec.model_validate_json(text)
-        rendered[law_hash] = (exact_expression(law), simplified_expression(law))
+    if not pending:
+        return rendered
+    unsimplified: list[str] = []
+    with BoundedRenderer() as renderer:
+        for law_hash, text in pending:
+            law = LawSpec.model_validate_json(text)
+            shown = renderer.simplified(law)
+            if not shown.simplified:
+                unsimplified.append(law_hash)
+                log.warning("expression_not_simplified", law=law_hash[:12], reason=shown.reason)
+            rendered[law_hash] = (exact_expression(law), shown.text)
+        budget = renderer.budget_s
+    if unsimplified:
+        log.warning(
+            "expressions_not_simplified",
+            n=len(unsimplified),
+            budget_s=budget,
+            hint="shown in exact form; raise lgpc --render-budget-s to simplify them",
+        )
     return rendered
 
 

@@ -151,8 +151,16 @@ CREATE UNIQUE INDEX IF NOT EXISTS companion_results_by_result_id ON companion_re
 """A result id (the loop's name for one result) is recorded once, whatever is delivered twice."""
 
 TABLES = (
-    "meta", "runs", "laws", "generations", "individuals", "evaluations", "traces", "companion_results",
-    "rankings", "stops",
+    "meta",
+    "runs",
+    "laws",
+    "generations",
+    "individuals",
+    "evaluations",
+    "traces",
+    "companion_results",
+    "rankings",
+    "stops",
 )
 
 

@@ -24,6 +24,7 @@ def run(args: argparse.Namespace) -> int:
     from learner.engine import pending_expressions
     from learner.export import best_laws
     from learner.store import CampaignStore
+    from learner.timing import campaign_timing, law_timings
 
     store = CampaignStore(args.campaign, create=False)
     try:
@@ -59,7 +60,10 @@ def run(args: argparse.Namespace) -> int:
         for law in best:
             if law["law_hash"] in rendered:
                 law["exact_expression"], law["simplified_expression"] = rendered[law["law_hash"]]
-        print_best(best)
+        overall = campaign_timing(store)
+        if overall is not None:
+            print(f"timing of every window: {overall.line()}")
+        print_best(best, timings=law_timings(store, [row["law_hash"] for row in best]))
     finally:
         store.close()
     return 0

@@ -112,12 +112,18 @@ class LoopEvaluator:
         connect_timeout_s: float = 10.0,
         request_timeout_s: float = 5.0,
         depth: int = 2,
+        curve_server_key: bytes | None = None,
+        curve_client_keys: tuple[bytes, bytes] | None = None,
     ) -> None:
+        self._curve_server_key = curve_server_key
+        self._curve_client_keys = curve_client_keys
         if not endpoints:
             raise EvaluatorError("give at least one --loop tcp://HOST:PORT")
         for endpoint in endpoints:
             if not endpoint.startswith(("tcp://", "ipc://", "inproc://")):
-                raise EvaluatorError(f"--loop {endpoint!r}: give a ZeroMQ address such as tcp://127.0.0.1:5560")
+                raise EvaluatorError(
+                    f"--loop {endpoint!r}: give a ZeroMQ address such as tcp://127.0.0.1:5560"
+                )
         self.loops = [_Loop(endpoint) for endpoint in dict.fromkeys(endpoints)]
         self.description = "loop " + ", ".join(loop.endpoint for loop in self.loops)
         self._connect_timeout_s = connect_timeout_s
@@ -160,7 +166,12 @@ class LoopEvaluator:
     def _connect(self, loop: _Loop, timeout_s: float) -> None:
         from learner.client import LoopClient, LoopClientError, LoopRejectedError
 
-        client = LoopClient(f"lgpc-{self._campaign_id[:24]}", timeout_s=timeout_s)
+        client = LoopClient(
+            f"lgpc-{self._campaign_id[:24]}",
+            timeout_s=timeout_s,
+            curve_server_key=self._curve_server_key,
+            curve_client_keys=self._curve_client_keys,
+        )
         try:
             client.connect(loop.endpoint)
             welcome = client.hello()
@@ -402,8 +413,11 @@ class LoopEvaluator:
                 if not targets or any(loop.outstanding or loop.rebaselining for loop in targets):
                     return
             else:
-                free = [loop for loop in self.loops
-                        if loop.up and not loop.needs_baseline and len(loop.outstanding) < loop.depth]
+                free = [
+                    loop
+                    for loop in self.loops
+                    if loop.up and not loop.needs_baseline and len(loop.outstanding) < loop.depth
+                ]
                 if not free:
                     return
                 targets = [min(free, key=lambda loop: len(loop.outstanding))]
@@ -430,8 +444,13 @@ class LoopEvaluator:
                 self._send_baseline(loop, task, name)
             else:
                 timeline = task.timeline
-                loop.client.submit(task.law, settle_s=timeline.settle_s, window_s=timeline.window_s,
-                                   record_trace=task.short_trace_samples > 0 or task.full_trace, eval_id=name)
+                loop.client.submit(
+                    task.law,
+                    settle_s=timeline.settle_s,
+                    window_s=timeline.window_s,
+                    record_trace=task.short_trace_samples > 0 or task.full_trace,
+                    eval_id=name,
+                )
         except LoopRejectedError as exc:
             code = exc.code.value
             if code == "duplicate_eval_id":
@@ -460,8 +479,12 @@ class LoopEvaluator:
 
     def _send_baseline(self, loop: _Loop, task: EvaluationTask, name: str) -> None:
         timeline = task.timeline
-        loop.client.baseline(timeline.baseline_window_s, settle_s=timeline.settle_s,
-                             trace_s=task.short_trace_samples / SAMPLE_RATE_HZ, eval_id=name)
+        loop.client.baseline(
+            timeline.baseline_window_s,
+            settle_s=timeline.settle_s,
+            trace_s=min(task.short_trace_samples / SAMPLE_RATE_HZ, timeline.baseline_window_s),
+            eval_id=name,
+        )
         loop.needs_baseline = False
 
     def _rebaseline(self, loop: _Loop) -> None:

@@ -143,6 +143,8 @@ def test___campaign_export_and_status___work_together(
     assert re.search(
         r"generation 1: best J [0-9.]+, \d+ evaluations so far; \d+ distinct commands, \d+ constant", out
     )
+    assert "timing of every window: " in out and "windows rejected" in out
+    assert "       timing: " in out and "lateness p99.9 <= " in out
 
 
 def test___report___without_the_reports_module_is_a_clear_error(
