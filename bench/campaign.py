@@ -5,13 +5,20 @@ JIT cache warm and start-up times excluded (printed apart). Learner overhead per
 generation = generation wall time minus time waiting on the evaluator, expression
 rendering excluded (the campaigns run with rendering off; its cost is printed apart).
 
-    python bench/campaign.py [--generations 5] [--population 50] [--seed 1] [--skip-loop]
+    python bench/campaign.py [--generations 5] [--population 50] [--seed 1] [--skip-loop] [--skip-demo]
+
+Also the README's first command, ``lgpc demo``, run twice (the first warms numba's cache): the
+second run's wall time is ``demo_wall_s``. The loop campaign's ratio to the in-process one is
+``campaign_loop_over_inprocess_ratio`` (same run).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -88,6 +95,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--skip-loop", action="store_true")
+    parser.add_argument("--skip-demo", action="store_true")
     args = parser.parse_args()
 
     from learner.evaluators.inprocess import InProcessEvaluator
@@ -100,6 +108,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="lgpc-bench-") as folder:
         root = Path(folder)
         wall, result, campaign = _campaign(config, args.seed, root / "inprocess.sqlite", InProcessEvaluator())
+        inprocess_wall = wall
         overheads = [report.overhead_s for report in campaign.reports]
         print(f"campaign_simff_5gen_inprocess_s: {wall:.2f}")
         print(f"campaign_inprocess_evaluations: {result.evaluations}")
@@ -137,11 +146,31 @@ def main() -> None:
                 evaluator.close()
                 status = loop.stop()
             print(f"campaign_simff_5gen_loop_s: {wall:.2f}")
+            print(f"campaign_loop_over_inprocess_ratio: {wall / inprocess_wall:.2f}")
             print(f"campaign_loop_evaluations: {result.evaluations}")
             print(f"campaign_loop_evaluations_per_s: {result.evaluations / wall:.1f}")
             print(f"campaign_loop_learner_overhead_ms_per_generation: "
                   f"{1e3 * statistics.mean(r.overhead_s for r in campaign.reports):.1f}")
             print(f"loop_exit_status: {status}")
+    if not args.skip_demo:
+        print(f"demo_wall_s: {_demo_wall_s():.2f}")
+
+
+def _demo_wall_s() -> float:
+    """``lgpc demo`` end to end, the second of two runs (numba's cache warm), in seconds."""
+    lgpc = Path(sys.executable).with_name("lgpc")
+    command = [str(lgpc)] if lgpc.exists() else [sys.executable, "-m", "learner.cli"]
+    wall = 0.0
+    for _ in range(2):
+        started = time.perf_counter()
+        subprocess.run(
+            [*command, "demo", "--no-progress"],
+            check=True,
+            stdout=subprocess.DEVNULL,
+            env=dict(os.environ, PYTHONUNBUFFERED="1"),
+        )
+        wall = time.perf_counter() - started
+    return wall
 
 
 if __name__ == "__main__":

@@ -90,7 +90,9 @@ log = structlog.get_logger("rt_loop")
 ACTUATORS = ["top", "bottom", "left", "right"]
 _PR_SET_PDEATHSIG = 1
 _POLL_IDLE_MS = 20
-_POLL_BUSY_MS = 1
+_POLL_BUSY_MS = 5
+"""While jobs are in flight: read the ring this often (10 records paced; the unpaced loop waits only
+when the 65536 records are full, and every wake-up here would preempt its ticking)."""
 _PRECHECK_BYTES = 16 << 10
 """Messages longer than this get their law's length checked before validation (row by row is slow)."""
 _WARM_PAYLOAD_MAX_BYTES = 1 << 16
@@ -979,7 +981,7 @@ class Companion:
         poller = zmq.Poller()
         poller.register(server.socket, zmq.POLLIN)
         poller.register(self.to_loop.fd, zmq.POLLIN)
-        warm_every_ns = int(self.config.companion_keep_warm_ms * 1e6)
+        warm_every_ns = int(self.config.companion_keep_warm_ms * 1e6) if self.clock != "unpaced" else 0
         try:
             while True:
                 timeout = _POLL_BUSY_MS if self.busy() else _POLL_IDLE_MS
