@@ -16,7 +16,8 @@ Tick thread -> companion:
 - ``ready`` {endpoint} / ``failed`` {message}: the companion's own start (companion -> loop);
 - ``state`` {...}: a snapshot after every change (state, phase, jobs, FAULT reason, ops);
 - ``transition`` {from_state, to_state, reason, tick}: logged by the companion;
-- ``window_done`` {seq, ...}: a job's window ended; its counters and kernel statistics;
+- ``window_done`` {seq, ...}: a job's window ended; its counters and the kernel's raw window
+  accumulators (bytes: ``outcome.stats_from_accumulators``);
   the companion builds the result from them and the window's samples in the ring;
 - ``dropped`` {request_id, eval_id, code, message}: an accepted job dropped (FAULT, stopping);
 - ``reply`` {token, ...}: the answer to ``abort`` / ``reset``;
@@ -52,18 +53,4 @@ class ToCompanion(StrEnum):
     EVENT = "event"
 
 
-WINDOW_STATS_FIELDS = (
-    "window_ticks",
-    "mean_cp",
-    "mean_cp_per_tap",
-    "duty_cycle",
-    "switch_count",
-    "nan_holds",
-    "guard_deferrals",
-    "nonfinite_ticks",
-    "saturated_ticks",
-)
-"""The ``kernel.WindowStats`` fields a ``window_done`` frame carries, in order."""
-
-
-__all__ = ["WINDOW_STATS_FIELDS", "ToCompanion", "ToLoop"]
+__all__ = ["ToCompanion", "ToLoop"]

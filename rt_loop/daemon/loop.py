@@ -37,7 +37,7 @@ from protocol.errors import ErrorCode
 from protocol.rig import RigConfig
 from rt_loop.daemon.companion import CompanionHandle, start_companion
 from rt_loop.daemon.config import LoopConfig
-from rt_loop.daemon.frames import WINDOW_STATS_FIELDS, ToCompanion, ToLoop
+from rt_loop.daemon.frames import ToCompanion, ToLoop
 from rt_loop.daemon.jobs import Job, job_from_frame
 from rt_loop.daemon.link import Link, LinkClosedError
 from rt_loop.daemon.realtime import (
@@ -166,6 +166,7 @@ class LoopDaemon:
         self._stop_signal: int | None = None
         self._next_housekeeping = 0
         self._collect_due = False
+        self._outgoing: deque[tuple[str, dict[str, Any]]] = deque()
         self._watchdog_period_ns = int(min(1.0, watchdog_s / 2 if watchdog_s else 1.0) * 1e9)
         self._next_watchdog_ns = 0
         self._missed_at_last_ping = 0
@@ -237,6 +238,7 @@ class LoopDaemon:
             timer_slack_ns=self.config.timer_slack_ns,
         )
         self._publish_state()
+        self._flush_outgoing()
         log.info(
             "loop_ready",
             endpoint=self.endpoint,
@@ -293,6 +295,7 @@ class LoopDaemon:
                 self._run_unpaced(max_ticks)
             else:
                 self._run_paced(max_ticks)
+            self._flush_outgoing()
         except BaseException:
             self.daq.safe_state()
             log.exception("loop_crashed", tick=self.k, state=self.state.value)
@@ -322,6 +325,7 @@ class LoopDaemon:
         if companion is not None:
             if self.link is not None and not self.link.peer_gone:
                 self._publish_state()
+                self._flush_outgoing()
             companion.stop()
             self.companion = None
         log.info(
@@ -406,6 +410,8 @@ class LoopDaemon:
             self._after_tick(missed)
             if link.readable() and deadline + period - pc() > slack:
                 self._timed("frame", self._service_one)
+            if self._outgoing and deadline + period - pc() > slack:
+                self._timed("send", self._flush_one)
             if self.ticks_run >= self._next_housekeeping:
                 if deadline + period - pc() > slack:
                     self._timed("housekeeping", self._housekeeping)
@@ -426,6 +432,7 @@ class LoopDaemon:
         ring = self.ring
         stop_at = None if max_ticks is None else self.ticks_run + max_ticks
         while self._stop_signal is None and (stop_at is None or self.ticks_run < stop_at):
+            self._flush_outgoing()
             if link.readable():
                 self._service_one()
                 if self._mirror_dirty:
@@ -586,6 +593,9 @@ class LoopDaemon:
         if self.phase_left <= 0:
             self._timed("phase", self._phase_end)
 
+    def _flush_one(self) -> None:
+        self._flush_outgoing(1)
+
     def _timed(self, what: str, operation: Callable[[], Any]) -> None:
         """Run one tick-thread operation and keep the longest duration (overall and per kind)."""
         start = time.perf_counter_ns()
@@ -643,8 +653,21 @@ class LoopDaemon:
     # ------------------------------------------------------------------ state machine
 
     def _send(self, kind: ToCompanion, **fields: Any) -> None:
-        if self.link is not None:
-            self.link.send(kind.value, **fields)
+        """Queue a frame for the companion; it leaves in a later slack (``_flush_outgoing``)."""
+        self._outgoing.append((kind.value, fields))
+
+    def _flush_outgoing(self, limit: int | None = None) -> None:
+        """Encode and write queued frames to the link (at most ``limit``; all with None)."""
+        link = self.link
+        outgoing = self._outgoing
+        if link is None:
+            outgoing.clear()
+            return
+        sent = 0
+        while outgoing and (limit is None or sent < limit):
+            kind, fields = outgoing.popleft()
+            link.send(kind, **fields)
+            sent += 1
 
     def _transition(self, target: LoopState, reason: str) -> None:
         check_transition(self.state, target)
@@ -744,16 +767,21 @@ class LoopDaemon:
         self.phase_left = job.window_ticks
 
     def _window_done(self, job: Job) -> None:
-        """Tell the companion the job's window ended: counters and kernel statistics (no result here)."""
+        """Tell the companion the job's window ended: counters and the kernel's raw accumulators.
+
+        The accumulators travel as bytes (``kernel.window_stats`` turns them into numbers in the
+        companion: building Python lists here costs more than a tick's slack allows).
+        """
         job.late_samples = self.daq.late_samples - job.late_samples_start
         self.ring.arrays.header[H_LATE_SAMPLES] = self.daq.late_samples
-        stats = kernel.window_stats(self.kstate)
+        sf, si = self.kstate.f, self.kstate.i
         self._send(
             ToCompanion.WINDOW_DONE,
             seq=job.seq,
             eval_id=job.eval_id,
             last_k=self.k,
-            stats=[getattr(stats, name) for name in WINDOW_STATS_FIELDS],
+            acc_f=sf[L.F_ACC_MEAN : L.F_ACC_TAP + L.NS].tobytes(),
+            acc_i=si[L.I_WINDOW_TICKS : L.I_SATURATED + 1].tobytes(),
             window_missed=job.window_missed,
             late_samples=job.late_samples,
             daq_errors=job.daq_errors,
@@ -763,7 +791,7 @@ class LoopDaemon:
             first_sample_index=job.first_sample_index,
             notes=list(job.notes),
         )
-        bad_signals = stats.nonfinite_ticks or stats.saturated_ticks or job.daq_errors or job.late_samples
+        bad_signals = si[L.I_NONFINITE] or si[L.I_SATURATED] or job.daq_errors or job.late_samples
         self.invalid_in_row = self.invalid_in_row + 1 if bad_signals else 0
 
     def _end_window(self) -> None:

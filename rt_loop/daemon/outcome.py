@@ -20,10 +20,10 @@ import numpy as np
 from protocol.messages import ArrayPayload
 from protocol.results import EvaluationResult
 from protocol.version import SOFTWARE_VERSION
-from rt_loop.daemon.frames import WINDOW_STATS_FIELDS
 from rt_loop.daemon.jobs import Job
 from rt_loop.daemon.timing import Histogram, timing_stats
-from rt_loop.law.kernel import WindowStats
+from rt_loop.law import layout as L
+from rt_loop.law.kernel import KernelState, WindowStats, window_stats
 
 
 @dataclass(frozen=True)
@@ -44,14 +44,21 @@ class WindowReport:
     notes: list[str]
 
 
+def stats_from_accumulators(acc_f: bytes, acc_i: bytes) -> WindowStats:
+    """``kernel.window_stats`` of the raw accumulator slices a ``window_done`` frame carries."""
+    state = KernelState(f=np.zeros(L.F_SIZE, dtype=np.float64), i=np.zeros(L.I_SIZE, dtype=np.int64))
+    state.f[L.F_ACC_MEAN : L.F_ACC_TAP + L.NS] = np.frombuffer(acc_f, dtype=np.float64)
+    state.i[L.I_WINDOW_TICKS : L.I_SATURATED + 1] = np.frombuffer(acc_i, dtype=np.int64)
+    return window_stats(state)
+
+
 def report_from_frame(frame: dict[str, object]) -> WindowReport:
     """The WindowReport of a ``window_done`` frame."""
-    values = dict(zip(WINDOW_STATS_FIELDS, frame["stats"], strict=True))  # type: ignore[call-overload]
     return WindowReport(
         seq=int(frame["seq"]),  # type: ignore[call-overload]
         eval_id=str(frame["eval_id"]),
         last_k=int(frame["last_k"]),  # type: ignore[call-overload]
-        stats=WindowStats(**values),
+        stats=stats_from_accumulators(frame["acc_f"], frame["acc_i"]),  # type: ignore[arg-type]
         window_missed=int(frame["window_missed"]),  # type: ignore[call-overload]
         late_samples=int(frame["late_samples"]),  # type: ignore[call-overload]
         daq_errors=int(frame["daq_errors"]),  # type: ignore[call-overload]

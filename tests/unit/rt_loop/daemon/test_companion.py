@@ -39,13 +39,13 @@ from tests.unit.rt_loop.daemon.daemon_fakes import ALWAYS_ON, RIG, loop_config
 class Harness:
     """A companion serving on a thread; the test plays the loop on the other end of the link."""
 
-    def __init__(self, tmp_path: Path, **overrides: Any) -> None:
+    def __init__(self, tmp_path: Path, clock: str = "unpaced", **overrides: Any) -> None:
         (loop_read, loop_write), (child_read, child_write) = link_pair()
         self.loop = Link(loop_read, loop_write)
         config = loop_config(tmp_path, endpoint="tcp://127.0.0.1:*", **overrides)
         ring = SampleRing(0, capacity=16)
         self.companion = Companion(
-            config, RIG, Link(child_read, child_write), ring, ("loop-id", 2000, "unpaced")
+            config, RIG, Link(child_read, child_write), ring, ("loop-id", 2000, clock)
         )
         self.endpoint = self.companion.bind()
         self.thread = threading.Thread(target=self.companion.serve, daemon=True)
@@ -153,7 +153,7 @@ def test___status___is_answered_here_with_the_handling_figures(harness: Harness)
 
 
 def test___keep_warm___sends_nothing_to_anyone(tmp_path: Path) -> None:
-    h = Harness(tmp_path, companion_keep_warm_ms=1.0)
+    h = Harness(tmp_path, clock="software", companion_keep_warm_ms=1.0)  # no keep-warm unpaced
     try:
         h.ask(Hello(id=1, client_id="c"))
         h.frames(1)
@@ -165,7 +165,7 @@ def test___keep_warm___sends_nothing_to_anyone(tmp_path: Path) -> None:
 
 
 def test___a_rejected_law___does_not_break_keep_warm(tmp_path: Path) -> None:
-    h = Harness(tmp_path, companion_keep_warm_ms=1.0)
+    h = Harness(tmp_path, clock="software", companion_keep_warm_ms=1.0)  # no keep-warm unpaced
     try:
         h.ask(Hello(id=1, client_id="c"))
         reads_tap_14 = LawSpec(instructions=[(0, 0, 6, 1)], inputs=["s'14"])
