@@ -769,14 +769,20 @@ class Companion:
 
     # ------------------------------------------------------------------ results
 
-    def _finish_ready(self) -> None:
+    def _finish_ready(self, settled: bool = True) -> None:
         """Build, trace, spool and send every finished window whose samples have all been read."""
-        while self._finish_one():
+        while self._finish_one(settled):
             pass
 
-    def _finish_one(self) -> bool:
-        """Build, trace, spool and send the oldest finished window if its samples are read; True if done."""
+    def _finish_one(self, settled: bool = True) -> bool:
+        """Build, trace, spool and send the oldest finished window if its samples are read; True if done.
+
+        ``settled``: also wait for the loop's snapshot to show the job finished, so a client that
+        asks ``status`` after its result sees the loop past that job.
+        """
         if not (self._finishing and self.collector.last_k >= self._finishing[0].last_k):
+            return False
+        if settled and self.current is not None and self.current.seq == self._finishing[0].seq:
             return False
         report = self._finishing.popleft()
         start = time.perf_counter_ns()
@@ -1002,7 +1008,7 @@ class Companion:
             self._drain_link()
         self.collector.poll()
         self._finishing = deque(r for r in self._finishing if r.last_k <= self.collector.last_k)
-        self._finish_ready()
+        self._finish_ready(settled=False)
         if self.server is not None:
             self.server.close(linger_ms=500)
             self.server = None

@@ -446,11 +446,13 @@ class LoopDaemon:
             if not self._has_work():
                 if max_ticks is not None:
                     return
+                self._flush_outgoing()
                 link.flush()
                 link.wait_readable(int(_IDLE_WAIT_S * 1000))
                 if link.peer_gone and not link.readable():
                     self._companion_gone()
                 continue
+            self._flush_outgoing()
             room = ring.free()
             if room <= 0:
                 select.select([link.fd], [], [], 0.0005)
