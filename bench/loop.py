@@ -294,6 +294,7 @@ def loop(
             "status_poll_all_ticks_missed_per_1e6_ticks", every.missed_deadlines * 1e6 / max(every.ticks, 1)
         )
         _figure("status_poll_tick_thread_longest_op_us", status.tick_thread_longest_op_us)
+        _figure("status_poll_tick_thread_longest_op_cpu_us", status.tick_thread_longest_op_cpu_us)
         _figure("status_poll_handle_status_p99_us", status.handle_p99_us_by_type.get("status", 0.0))
         _figure("status_poll_count", status.handle_count_by_type.get("status", 0))
         return figures
@@ -316,6 +317,7 @@ def loop(
     _figure("all_ticks_missed_per_1e6_ticks", every.missed_deadlines * 1e6 / max(every.ticks, 1))
     _figure("all_ticks_compute_p99_us", every.compute_p99_us)
     _figure("tick_thread_longest_op_us", status.tick_thread_longest_op_us)
+    _figure("tick_thread_longest_op_cpu_us", status.tick_thread_longest_op_cpu_us)
     for kind, value in sorted(status.tick_thread_op_max_us.items()):
         _figure(f"tick_thread_op_{kind}_max_us", value)
     # building, tracing and spooling a result: now the companion's, not the tick thread's

@@ -291,6 +291,9 @@ class Status(_Message):
     tick_thread_op_max_us: dict[str, float] = Field(
         default_factory=dict, description="that maximum by kind of operation (frame, state, phase, ...)"
     )
+    tick_thread_longest_op_cpu_us: float = Field(
+        default=0.0, description="the most CPU time (the tick thread's own) any such operation took"
+    )
     messages_handled: int = 0
     handle_p99_us: float = 0.0
     handle_max_us: float = 0.0

@@ -79,7 +79,15 @@ from rt_loop.daemon.link import Link, LinkClosedError, link_pair
 from rt_loop.daemon.outcome import BaselineRef, ResultContext, WindowReport, build_result, report_from_frame
 from rt_loop.daemon.realtime import RealtimeReport
 from rt_loop.daemon.recorder import write_trace
-from rt_loop.daemon.ring import H_DAQ_ERRORS, H_LATE_SAMPLES, H_LONGEST_OP_NS, H_MISSED, H_TICKS, SampleRing
+from rt_loop.daemon.ring import (
+    H_DAQ_ERRORS,
+    H_LATE_SAMPLES,
+    H_LONGEST_OP_CPU_NS,
+    H_LONGEST_OP_NS,
+    H_MISSED,
+    H_TICKS,
+    SampleRing,
+)
 from rt_loop.daemon.server import Lease, LoopServer
 from rt_loop.daemon.spool import Spool
 from rt_loop.daemon.states import LoopState
@@ -584,6 +592,7 @@ class Companion:
             chore_max_us=self.chore_ns.max_us,
             tick_thread_longest_op_us=int(header[H_LONGEST_OP_NS]) / 1000,
             tick_thread_op_max_us=dict(self.op_max_us),
+            tick_thread_longest_op_cpu_us=int(header[H_LONGEST_OP_CPU_NS]) / 1000,
             messages_handled=self.handle_ns.count,
             handle_p99_us=self.handle_ns.quantile_us(0.99),
             handle_max_us=self.handle_ns.max_us,

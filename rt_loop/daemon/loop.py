@@ -52,6 +52,7 @@ from rt_loop.daemon.ring import (
     DEFAULT_CAPACITY,
     H_DAQ_ERRORS,
     H_LATE_SAMPLES,
+    H_LONGEST_OP_CPU_NS,
     H_LONGEST_OP_NS,
     PHASE_NONE,
     PHASE_SETTLE,
@@ -599,15 +600,24 @@ class LoopDaemon:
         self._flush_outgoing(1)
 
     def _timed(self, what: str, operation: Callable[[], Any]) -> None:
-        """Run one tick-thread operation and keep the longest duration (overall and per kind)."""
+        """Run one tick-thread operation; keep the longest wall time (overall, per kind) and CPU time.
+
+        The CPU time (this thread's) tells the operation's own work from time the CPU was taken
+        away meanwhile (the hypervisor on a VM, an interrupt).
+        """
         start = time.perf_counter_ns()
+        cpu_start = time.thread_time_ns()
         operation()
+        cpu = time.thread_time_ns() - cpu_start
         elapsed = time.perf_counter_ns() - start
+        header = self.ring.arrays.header
+        if cpu > header[H_LONGEST_OP_CPU_NS]:
+            header[H_LONGEST_OP_CPU_NS] = cpu
         if elapsed > self.op_max_ns.get(what, 0):
             self.op_max_ns[what] = elapsed
             if elapsed > self.longest_op_ns:
                 self.longest_op_ns = elapsed
-                self.ring.arrays.header[H_LONGEST_OP_NS] = elapsed
+                header[H_LONGEST_OP_NS] = elapsed
 
     def _sleep_serving(self, deadline_ns: int, link: Link, spin: bool = True) -> int:
         """Sleep-then-spin to the deadline, applying frames that arrive while there is time for them.

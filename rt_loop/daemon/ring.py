@@ -43,6 +43,8 @@ H_LONGEST_OP_NS = 6
 H_LINES = 7
 """The 4 lines last written, as bits (line e = bit e)."""
 H_STATE = 8
+H_LONGEST_OP_CPU_NS = 9
+"""The tick thread's CPU time in its most CPU-hungry operation besides the tick (ns)."""
 N_HEADER = 16
 
 # integer columns of a record
@@ -288,6 +290,7 @@ __all__ = [
     "H_DAQ_ERRORS",
     "H_LATE_SAMPLES",
     "H_LINES",
+    "H_LONGEST_OP_CPU_NS",
     "H_LONGEST_OP_NS",
     "H_MISSED",
     "H_READ",
