@@ -78,7 +78,15 @@ from rt_loop.daemon.link import Link, LinkClosedError, link_pair
 from rt_loop.daemon.outcome import BaselineRef, ResultContext, WindowReport, build_result, report_from_frame
 from rt_loop.daemon.realtime import RealtimeReport
 from rt_loop.daemon.recorder import write_trace
-from rt_loop.daemon.ring import H_DAQ_ERRORS, H_LATE_SAMPLES, H_LONGEST_OP_NS, H_MISSED, H_TICKS, SampleRing
+from rt_loop.daemon.ring import (
+    H_DAQ_ERRORS,
+    H_LATE_SAMPLES,
+    H_LONGEST_OP_CPU_NS,
+    H_LONGEST_OP_NS,
+    H_MISSED,
+    H_TICKS,
+    SampleRing,
+)
 from rt_loop.daemon.server import Lease, LoopServer
 from rt_loop.daemon.spool import Spool
 from rt_loop.daemon.states import LoopState
@@ -89,7 +97,9 @@ log = structlog.get_logger("rt_loop")
 ACTUATORS = ["top", "bottom", "left", "right"]
 _PR_SET_PDEATHSIG = 1
 _POLL_IDLE_MS = 20
-_POLL_BUSY_MS = 1
+_POLL_BUSY_MS = 5
+"""While jobs are in flight: read the ring this often (10 records paced; the unpaced loop waits only
+when the 65536 records are full, and every wake-up here would preempt its ticking)."""
 _WARM_PAYLOAD_MAX_BYTES = 1 << 16
 _WARM_LAW = LawSpec(instructions=[(0, 1, 0, 3), (3, 4, 2, 3)], constants=[0.5], inputs=["s'1", "s'2", "h7"])
 """What the idle companion keeps warm before the first real ``evaluate``: (s'1 + s'2) * 0.5."""
@@ -548,6 +558,7 @@ class Companion:
             chore_max_us=self.chore_ns.max_us,
             tick_thread_longest_op_us=int(header[H_LONGEST_OP_NS]) / 1000,
             tick_thread_op_max_us=dict(self.op_max_us),
+            tick_thread_longest_op_cpu_us=int(header[H_LONGEST_OP_CPU_NS]) / 1000,
             messages_handled=self.handle_ns.count,
             handle_p99_us=self.handle_ns.quantile_us(0.99),
             handle_max_us=self.handle_ns.max_us,
@@ -733,14 +744,20 @@ class Companion:
 
     # ------------------------------------------------------------------ results
 
-    def _finish_ready(self) -> None:
+    def _finish_ready(self, settled: bool = True) -> None:
         """Build, trace, spool and send every finished window whose samples have all been read."""
-        while self._finish_one():
+        while self._finish_one(settled):
             pass
 
-    def _finish_one(self) -> bool:
-        """Build, trace, spool and send the oldest finished window if its samples are read; True if done."""
+    def _finish_one(self, settled: bool = True) -> bool:
+        """Build, trace, spool and send the oldest finished window if its samples are read; True if done.
+
+        ``settled``: also wait for the loop's snapshot to show the job finished, so a client that
+        asks ``status`` after its result sees the loop past that job.
+        """
         if not (self._finishing and self.collector.last_k >= self._finishing[0].last_k):
+            return False
+        if settled and self.current is not None and self.current.seq == self._finishing[0].seq:
             return False
         report = self._finishing.popleft()
         start = time.perf_counter_ns()
@@ -945,7 +962,7 @@ class Companion:
         poller = zmq.Poller()
         poller.register(server.socket, zmq.POLLIN)
         poller.register(self.to_loop.fd, zmq.POLLIN)
-        warm_every_ns = int(self.config.companion_keep_warm_ms * 1e6)
+        warm_every_ns = int(self.config.companion_keep_warm_ms * 1e6) if self.clock != "unpaced" else 0
         try:
             while True:
                 timeout = _POLL_BUSY_MS if self.busy() else _POLL_IDLE_MS
@@ -966,7 +983,7 @@ class Companion:
             self._drain_link()
         self.collector.poll()
         self._finishing = deque(r for r in self._finishing if r.last_k <= self.collector.last_k)
-        self._finish_ready()
+        self._finish_ready(settled=False)
         if self.server is not None:
             self.server.close(linger_ms=500)
             self.server = None

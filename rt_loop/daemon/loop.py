@@ -37,7 +37,7 @@ from protocol.errors import ErrorCode
 from protocol.rig import RigConfig
 from rt_loop.daemon.companion import CompanionHandle, start_companion
 from rt_loop.daemon.config import LoopConfig
-from rt_loop.daemon.frames import WINDOW_STATS_FIELDS, ToCompanion, ToLoop
+from rt_loop.daemon.frames import ToCompanion, ToLoop
 from rt_loop.daemon.jobs import Job, job_from_frame
 from rt_loop.daemon.link import Link, LinkClosedError
 from rt_loop.daemon.realtime import (
@@ -52,6 +52,7 @@ from rt_loop.daemon.ring import (
     DEFAULT_CAPACITY,
     H_DAQ_ERRORS,
     H_LATE_SAMPLES,
+    H_LONGEST_OP_CPU_NS,
     H_LONGEST_OP_NS,
     PHASE_NONE,
     PHASE_SETTLE,
@@ -171,6 +172,7 @@ class LoopDaemon:
         self._stop_signal: int | None = None
         self._next_housekeeping = 0
         self._collect_due = False
+        self._outgoing: deque[tuple[str, dict[str, Any]]] = deque()
         self._watchdog_period_ns = int(min(1.0, watchdog_s / 2 if watchdog_s else 1.0) * 1e9)
         self._next_watchdog_ns = 0
         self._missed_at_last_ping = 0
@@ -242,6 +244,7 @@ class LoopDaemon:
             timer_slack_ns=self.config.timer_slack_ns,
         )
         self._publish_state()
+        self._flush_outgoing()
         log.info(
             "loop_ready",
             endpoint=self.endpoint,
@@ -298,6 +301,7 @@ class LoopDaemon:
                 self._run_unpaced(max_ticks)
             else:
                 self._run_paced(max_ticks)
+            self._flush_outgoing()
         except BaseException:
             self.daq.safe_state()
             log.exception("loop_crashed", tick=self.k, state=self.state.value)
@@ -327,6 +331,7 @@ class LoopDaemon:
         if companion is not None:
             if self.link is not None and not self.link.peer_gone:
                 self._publish_state()
+                self._flush_outgoing()
             companion.stop()
             self.companion = None
         log.info(
@@ -416,6 +421,8 @@ class LoopDaemon:
             self._after_tick(missed)
             if link.readable() and deadline + period - pc() > slack:
                 self._timed("frame", self._service_one)
+            if self._outgoing and deadline + period - pc() > slack:
+                self._timed("send", self._flush_one)
             if self.ticks_run >= self._next_housekeeping:
                 if deadline + period - pc() > slack:
                     self._timed("housekeeping", self._housekeeping)
@@ -436,6 +443,7 @@ class LoopDaemon:
         ring = self.ring
         stop_at = None if max_ticks is None else self.ticks_run + max_ticks
         while self._stop_signal is None and (stop_at is None or self.ticks_run < stop_at):
+            self._flush_outgoing()
             if link.readable():
                 self._service_one()
                 if self._mirror_dirty:
@@ -449,11 +457,13 @@ class LoopDaemon:
             if not self._has_work():
                 if max_ticks is not None:
                     return
+                self._flush_outgoing()
                 link.flush()
                 link.wait_readable(int(_IDLE_WAIT_S * 1000))
                 if link.peer_gone and not link.readable():
                     self._companion_gone()
                 continue
+            self._flush_outgoing()
             room = ring.free()
             if room <= 0:
                 select.select([link.fd], [], [], 0.0005)
@@ -596,16 +606,28 @@ class LoopDaemon:
         if self.phase_left <= 0:
             self._timed("phase", self._phase_end)
 
+    def _flush_one(self) -> None:
+        self._flush_outgoing(1)
+
     def _timed(self, what: str, operation: Callable[[], Any]) -> None:
-        """Run one tick-thread operation and keep the longest duration (overall and per kind)."""
+        """Run one tick-thread operation; keep the longest wall time (overall, per kind) and CPU time.
+
+        The CPU time (this thread's) tells the operation's own work from time the CPU was taken
+        away meanwhile (the hypervisor on a VM, an interrupt).
+        """
         start = time.perf_counter_ns()
+        cpu_start = time.thread_time_ns()
         operation()
+        cpu = time.thread_time_ns() - cpu_start
         elapsed = time.perf_counter_ns() - start
+        header = self.ring.arrays.header
+        if cpu > header[H_LONGEST_OP_CPU_NS]:
+            header[H_LONGEST_OP_CPU_NS] = cpu
         if elapsed > self.op_max_ns.get(what, 0):
             self.op_max_ns[what] = elapsed
             if elapsed > self.longest_op_ns:
                 self.longest_op_ns = elapsed
-                self.ring.arrays.header[H_LONGEST_OP_NS] = elapsed
+                header[H_LONGEST_OP_NS] = elapsed
 
     def _sleep_serving(self, deadline_ns: int, link: Link, spin: bool = True) -> int:
         """Sleep-then-spin to the deadline, applying frames that arrive while there is time for them.
@@ -653,8 +675,21 @@ class LoopDaemon:
     # ------------------------------------------------------------------ state machine
 
     def _send(self, kind: ToCompanion, **fields: Any) -> None:
-        if self.link is not None:
-            self.link.send(kind.value, **fields)
+        """Queue a frame for the companion; it leaves in a later slack (``_flush_outgoing``)."""
+        self._outgoing.append((kind.value, fields))
+
+    def _flush_outgoing(self, limit: int | None = None) -> None:
+        """Encode and write queued frames to the link (at most ``limit``; all with None)."""
+        link = self.link
+        outgoing = self._outgoing
+        if link is None:
+            outgoing.clear()
+            return
+        sent = 0
+        while outgoing and (limit is None or sent < limit):
+            kind, fields = outgoing.popleft()
+            link.send(kind, **fields)
+            sent += 1
 
     def _transition(self, target: LoopState, reason: str) -> None:
         check_transition(self.state, target)
@@ -754,18 +789,21 @@ class LoopDaemon:
         self.phase_left = job.window_ticks
 
     def _window_done(self, job: Job) -> None:
-        """Tell the companion the job's window ended: counters and kernel statistics (no result here)."""
+        """Tell the companion the job's window ended: counters and the kernel's raw accumulators.
+
+        The accumulators travel as bytes (``kernel.window_stats`` turns them into numbers in the
+        companion: building Python lists here costs more than a tick's slack allows).
+        """
         job.late_samples = self.daq.late_samples - job.late_samples_start
         self.ring.arrays.header[H_LATE_SAMPLES] = self.daq.late_samples
-        stats = kernel.window_stats(self.kstate)
-        if stats.q_window_pa is not None:  # Pitot q averaged over the window; mean Cp already on it
-            job.q_pa = stats.q_window_pa
+        sf, si = self.kstate.f, self.kstate.i
         self._send(
             ToCompanion.WINDOW_DONE,
             seq=job.seq,
             eval_id=job.eval_id,
             last_k=self.k,
-            stats=[getattr(stats, name) for name in WINDOW_STATS_FIELDS],
+            acc_f=sf[L.F_ACC_MEAN : L.F_ACC_END].tobytes(),
+            acc_i=si[L.I_WINDOW_TICKS : L.I_ACC_END].tobytes(),
             window_missed=job.window_missed,
             late_samples=job.late_samples,
             daq_errors=job.daq_errors,
@@ -775,7 +813,7 @@ class LoopDaemon:
             first_sample_index=job.first_sample_index,
             notes=list(job.notes),
         )
-        bad_signals = stats.nonfinite_ticks or stats.saturated_ticks or job.daq_errors or job.late_samples
+        bad_signals = si[L.I_NONFINITE] or si[L.I_SATURATED] or job.daq_errors or job.late_samples
         self.invalid_in_row = self.invalid_in_row + 1 if bad_signals else 0
 
     def _end_window(self) -> None:

@@ -65,6 +65,7 @@ F_ACC_PITOT = F_ACC_TAP + NS  # sum of the Pitot channel's finite volts over the
 F_PITOT_GAIN = F_ACC_PITOT + 1  # q = gain * (volts - zero)
 F_PITOT_ZERO = F_PITOT_GAIN + 1
 F_Q_CAL = F_PITOT_ZERO + 1  # the q the current Cp calibration divides by (0: not given)
+F_ACC_END = F_Q_CAL + 1  # [F_ACC_MEAN, F_ACC_END): what window_stats reads (the loop ships it per window)
 F_LONG_MEAN = F_Q_CAL + 1  # 1 s means of g_lr, g_tb (inputs dlr1s, dtb1s)
 F_LONG_PREFIX = F_LONG_MEAN + N_GROUP_SIGNALS
 F_MORLET_OUT = F_LONG_PREFIX + N_GROUP_SIGNALS
@@ -90,6 +91,7 @@ I_SATURATED = I_NONFINITE + 1
 I_TICKS = I_SATURATED + 1
 I_PITOT_TICKS = I_TICKS + 1  # window ticks with a finite Pitot reading
 I_PITOT_CHANNEL = I_PITOT_TICKS + 1  # index of the Pitot channel in the volts buffer, -1 if none
+I_ACC_END = I_PITOT_CHANNEL + 1  # [I_WINDOW_TICKS, I_ACC_END): the integer side of what window_stats reads
 I_LONG_POS = I_PITOT_CHANNEL + 1  # ring position of the 1 s windows
 I_LONG_COUNT = I_LONG_POS + 1
 I_SIZE = I_LONG_COUNT + 1
