@@ -575,6 +575,8 @@ class LoopEvaluator:
         index = task.index
         if any(result_id == message.result_id for _, result_id in self._unacked.get(index, [])):
             return
+        with contextlib.suppress(ValueError):
+            self._queue.remove(task)  # queued again when its loop went down; the kept result will do
         self._unacked.setdefault(index, []).append((loop, message.result_id))
         baseline = self._baselines.get(index)
         if baseline is not None:

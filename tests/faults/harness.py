@@ -117,7 +117,8 @@ class Rig:
         deadline = time.monotonic() + READY_TIMEOUT_S
         while not ready.exists():
             if self.process.poll() is not None:
-                raise AssertionError(f"loop exited with {self.process.returncode} before ready:\n{self.log()}")
+                status = self.process.returncode
+                raise AssertionError(f"loop exited with {status} before ready:\n{self.log()}")
             if time.monotonic() > deadline:
                 raise AssertionError(f"loop not ready within {READY_TIMEOUT_S} s:\n{self.log()}")
             time.sleep(0.02)
@@ -152,20 +153,12 @@ class Rig:
         assert pid is not None, "the loop did not log its companion's pid"
         os.kill(pid, signum)
         deadline = time.monotonic() + 10.0
-        while self.alive() and time.monotonic() < deadline and _pid_alive(pid):
+        while self.alive() and time.monotonic() < deadline and self.companion_pid() == pid:
             time.sleep(0.02)
 
     def stop(self) -> None:
         if self.alive():
             self.signal_loop(signal.SIGTERM)
-
-
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    return True
 
 
 @dataclass
@@ -187,8 +180,8 @@ class Learner:
         config.write_text(CONFIG)
         command = _python(
             "-m", "learner.cli", "--log-json", "learn", "--loop", self.endpoint, "--preset", "SIMFF",
-            "--config", str(config), "--store", str(self.store), "--seed", str(CAMPAIGN_SEED), "--no-progress",
-            "--no-render", "--connect-timeout", "60",
+            "--config", str(config), "--store", str(self.store), "--seed", str(CAMPAIGN_SEED),
+            "--no-progress", "--no-render", "--connect-timeout", "60",
         )
         with self.log_path.open("ab") as log:
             self.process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)
@@ -201,7 +194,8 @@ class Learner:
         except subprocess.TimeoutExpired:
             self.process.kill()
             self.process.wait(10)
-            raise AssertionError(f"the campaign did not end within {timeout_s} s:\n{self.log_tail()}") from None
+            tail = self.log_tail()
+            raise AssertionError(f"the campaign did not end within {timeout_s} s:\n{tail}") from None
 
     def kill(self, signum: int) -> int:
         assert self.process is not None
@@ -257,10 +251,10 @@ def _json_lines(text: str) -> list[dict[str, Any]]:
 
 
 def results_per_index(rig: Rig) -> dict[int, set[str]]:
-    """Result ids the loop produced for each evaluation index, from its log and its trace files.
+    """Result ids the loop spooled for each evaluation index (its ``result`` log lines).
 
-    The trace file of a law result is written before it is spooled, so a result a kill -9 kept the
-    loop from logging is still counted.
+    A result is logged after it is spooled, so a loop killed before spooling it (its trace file
+    may exist) does not count: running that evaluation again is no re-run, nothing was kept.
     """
     produced: dict[int, set[str]] = defaultdict(set)
     for entry in _json_lines(rig.log()):
@@ -268,11 +262,6 @@ def results_per_index(rig: Rig) -> dict[int, set[str]]:
             match = _INDEX.search(str(entry.get("eval_id", "")))
             if match:
                 produced[int(match.group(1))].add(str(entry["result_id"]))
-    if rig.traces.is_dir():
-        for path in rig.traces.glob("*.h5"):
-            match = re.search(r"-e(\d+)-a\d+-(\w+)$", path.stem)
-            if match:
-                produced[int(match.group(1))].add(match.group(2))
     return produced
 
 
