@@ -214,14 +214,18 @@ def committed(store: Path) -> int:
     """Evaluations committed so far (0 before the table exists); read-only."""
     if not store.exists() or store.stat().st_size == 0:
         return 0
-    try:
-        db = sqlite3.connect(f"file:{store}?mode=ro", uri=True, timeout=5.0)
+    for _ in range(50):
         try:
-            return int(db.execute("SELECT COUNT(*) FROM evaluations").fetchone()[0])
-        finally:
-            db.close()
-    except sqlite3.Error:
-        return 0
+            db = sqlite3.connect(f"file:{store}?mode=ro", uri=True, timeout=5.0)
+            try:
+                return int(db.execute("SELECT COUNT(*) FROM evaluations").fetchone()[0])
+            finally:
+                db.close()
+        except sqlite3.OperationalError as exc:
+            if "no such table" in str(exc):
+                return 0
+            time.sleep(0.01)
+    raise AssertionError(f"cannot read {store} while the learner writes it")
 
 
 def wait_until_committed(learner: Learner, at_least: int, timeout_s: float = CAMPAIGN_TIMEOUT_S) -> bool:
@@ -321,6 +325,12 @@ class Outcome:
     duplicate_rows: int = 0
     evaluations: int = 0
     wall_s: float = 0.0
+    faults: list[str] = field(default_factory=list)
+    """Each fault as it was injected: ``name@committed``."""
+
+    @property
+    def loop_side_kills(self) -> int:
+        return self.loop_kills + self.companion_kills
 
 
 def _finish(rig: Rig, learner: Learner, outcome: Outcome, started: float) -> Outcome:
@@ -370,6 +380,7 @@ def learner_faults(folder: Path, total: int, kills: int = 10, seed: int = 1) -> 
             time.sleep(rng.uniform(0.0, 0.03))
             if not learner.running():
                 break
+            outcome.faults.append(f"learner_{signum.name}@{committed(learner.store)}")
             learner.kill(signum)
             if signum == signal.SIGKILL:
                 outcome.learner_kills += 1
@@ -408,6 +419,7 @@ def loop_faults(folder: Path, total: int, seed: int = 2) -> Outcome:
             if not learner.running():
                 break
             signum = signal.SIGKILL if fault.endswith("kill") else signal.SIGTERM
+            outcome.faults.append(f"{fault}@{committed(learner.store)}")
             if fault.startswith("loop"):
                 rig.signal_loop(signum)
             else:
