@@ -129,7 +129,9 @@ def test___loop_that_disappears___is_waited_for_and_its_work_sent_again(tmp_path
         restarted = LoopProcess(tmp_path / "loop", extra=LOOP_OPTIONS, endpoint=endpoint)
         _, err = learner.communicate(timeout=600)
         assert learner.returncode == 0, err.decode()[-3000:]
-        assert b"loop_down" in err and b"loop_rebaseline" in err
+        # The learner notices either a request that times out (loop_down) or, if the new loop is up
+        # first, the lost lease (loop_restarted); which comes first is the machine's business.
+        assert (b"loop_down" in err or b"loop_restarted" in err) and b"loop_rebaseline" in err
         check_complete(store, 2)
         campaign = CampaignStore(store, create=False)
         companions = campaign.query("SELECT source, result_json FROM companion_results")

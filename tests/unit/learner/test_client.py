@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import re
 import threading
+import time
 from collections.abc import Callable, Iterator
 from datetime import UTC, datetime
 from typing import Any
@@ -216,11 +217,10 @@ def test___heartbeat_thread___sends_the_session_from_its_own_socket(
     with LoopClient("c", timeout_s=5) as client:
         client.connect(loop.endpoint)
         client.hello()
-        deadline = threading.Event()
-        for _ in range(100):
-            if sum(r.type == "heartbeat" for _, r in loop.requests) >= 3:
-                break
-            deadline.wait(0.02)
+        pause = threading.Event()
+        deadline = time.monotonic() + 30.0
+        while sum(r.type == "heartbeat" for _, r in loop.requests) < 3 and time.monotonic() < deadline:
+            pause.wait(0.02)
     beats = [(identity, r) for identity, r in loop.requests if r.type == "heartbeat"]
     assert len(beats) >= 3 and all(r.session == "tok" for _, r in beats)
     hello_identity = loop.requests[0][0]
