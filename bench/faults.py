@@ -3,8 +3,9 @@
     python bench/faults.py [--kills 10] [--seed 1]
 
 Runs the same SIMFF campaign (population 10, 3 generations, 0.1 s windows) through an unpaced
-simulated loop three times: uninterrupted, with the learner killed (-9) ``--kills`` times and
-terminated once, and with the loop and its companion killed (-9) 3 times each and terminated
+simulated loop three times, side by side, each on its own loop: uninterrupted, with the
+learner killed (-9) ``--kills`` times and terminated once, and with the loop and its
+companion killed (-9) 3 times each and terminated
 once each. Prints each figure on its own line; every count but the kills should be 0.
 """
 
@@ -28,10 +29,8 @@ def main() -> None:
     args = parser.parse_args()
     started = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="lgpc-faults-") as scratch:
-        folder = Path(scratch)
-        reference = harness.uninterrupted(folder / "reference")
-        learner = harness.learner_faults(folder / "learner", reference.evaluations, args.kills, args.seed)
-        loop = harness.loop_faults(folder / "loop", reference.evaluations, args.seed + 1)
+        suite = harness.run_suite(Path(scratch), args.kills, args.seed)
+        reference, learner, loop = suite.reference, suite.learner, suite.loop
         differs = int(harness.snapshot(learner.store) != harness.snapshot(reference.store))
         runs = (learner, loop)
         print(f"fault_evaluations: {reference.evaluations}")

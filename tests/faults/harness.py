@@ -153,12 +153,27 @@ class Rig:
         assert pid is not None, "the loop did not log its companion's pid"
         os.kill(pid, signum)
         deadline = time.monotonic() + 10.0
-        while self.alive() and time.monotonic() < deadline and self.companion_pid() == pid:
+        while self.alive() and time.monotonic() < deadline:
+            if not _running(pid):
+                deadline = min(deadline, time.monotonic() + 0.02)  # the loop notices within ticks
+                if self.companion_pid() != pid:
+                    return
+            elif signum == signal.SIGTERM and time.monotonic() > deadline - 8.0:
+                return  # the companion ignores SIGTERM (the loop stops it in order): nothing to see
             time.sleep(0.02)
 
     def stop(self) -> None:
         if self.alive():
             self.signal_loop(signal.SIGTERM)
+
+
+def _running(pid: int) -> bool:
+    """True while ``pid`` exists and is not a zombie waiting for its parent."""
+    try:
+        with open(f"/proc/{pid}/stat") as stat:
+            return stat.read().split(") ")[-1][0] != "Z"
+    except FileNotFoundError:
+        return False
 
 
 @dataclass
@@ -310,6 +325,26 @@ def snapshot(store: Path) -> dict[str, list[tuple[Any, ...]]]:
 
 
 @dataclass
+class Suite:
+    """The three runs of one fault-injection suite."""
+
+    reference: Outcome
+    learner: Outcome
+    loop: Outcome
+
+
+def run_suite(folder: Path, kills: int = 10, seed: int = 1) -> Suite:
+    """The uninterrupted run, the learner faults and the loop faults, side by side (own loops each)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(3) as pool:
+        reference = pool.submit(uninterrupted, folder / "reference")
+        learner = pool.submit(learner_faults, folder / "learner", kills, seed)
+        loop = pool.submit(loop_faults, folder / "loop", seed + 1)
+        return Suite(reference.result(), learner.result(), loop.result())
+
+
+@dataclass
 class Outcome:
     """What one scenario did and found."""
 
@@ -360,11 +395,15 @@ def uninterrupted(folder: Path) -> Outcome:
         rig.stop()
 
 
-def learner_faults(folder: Path, total: int, kills: int = 10, seed: int = 1) -> Outcome:
+LAST_POINT = 15
+"""Faults go in before this many evaluations are committed (the campaign has about 20)."""
+
+
+def learner_faults(folder: Path, kills: int = 10, seed: int = 1) -> Outcome:
     """kill -9 the learner at ``kills`` seeded points (then one SIGTERM), restarting it each time."""
     folder.mkdir(parents=True, exist_ok=True)
     rng = random.Random(seed)
-    points = sorted(rng.sample(range(1, max(total - 1, kills + 2)), kills + 1))
+    points = sorted(rng.sample(range(1, max(LAST_POINT, kills + 2)), kills + 1))
     signals = [signal.SIGKILL] * kills + [signal.SIGTERM]
     rng.shuffle(signals)
     started = time.perf_counter()
@@ -398,13 +437,17 @@ LOOP_FAULTS = ("loop_kill", "loop_kill", "loop_kill", "companion_kill", "compani
                "loop_term", "companion_term")
 
 
-def loop_faults(folder: Path, total: int, seed: int = 2) -> Outcome:
-    """kill -9 and SIGTERM the loop and its companion at seeded points; the loop is started again."""
+def loop_faults(folder: Path, seed: int = 2) -> Outcome:
+    """kill -9 and SIGTERM the loop and its companion at seeded points; the loop is started again.
+
+    The points come early (a loop that restarts hands back several kept results at once, so the
+    count jumps) and all faults go in before the campaign can end.
+    """
     folder.mkdir(parents=True, exist_ok=True)
     rng = random.Random(seed)
     faults = list(LOOP_FAULTS)
     rng.shuffle(faults)
-    points = sorted(rng.sample(range(1, max(total - 1, len(faults) + 2)), len(faults)))
+    points = sorted(rng.sample(range(1, len(faults) + 4), len(faults)))
     started = time.perf_counter()
     rig = Rig(folder)
     rig.start()

@@ -23,23 +23,23 @@ LOOP_V2 = (
 
 
 @pytest.fixture(scope="module")
-def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return tmp_path_factory.mktemp("faults")
+def suite(tmp_path_factory: pytest.TempPathFactory) -> harness.Suite:
+    return harness.run_suite(tmp_path_factory.mktemp("faults"), kills=10, seed=1)
 
 
 @pytest.fixture(scope="module")
-def reference(folder: Path) -> harness.Outcome:
-    return harness.uninterrupted(folder / "reference")
+def reference(suite: harness.Suite) -> harness.Outcome:
+    return suite.reference
 
 
 @pytest.fixture(scope="module")
-def learner_run(folder: Path, reference: harness.Outcome) -> harness.Outcome:
-    return harness.learner_faults(folder / "learner", reference.evaluations, kills=10, seed=1)
+def learner_run(suite: harness.Suite) -> harness.Outcome:
+    return suite.learner
 
 
 @pytest.fixture(scope="module")
-def loop_run(folder: Path, reference: harness.Outcome) -> harness.Outcome:
-    return harness.loop_faults(folder / "loop", reference.evaluations, seed=2)
+def loop_run(suite: harness.Suite) -> harness.Outcome:
+    return suite.loop
 
 
 def test___uninterrupted_run___is_clean(reference: harness.Outcome) -> None:
