@@ -152,13 +152,9 @@ class Rig:
         pid = self.companion_pid()
         assert pid is not None, "the loop did not log its companion's pid"
         os.kill(pid, signum)
-        deadline = time.monotonic() + 10.0
-        while self.alive() and time.monotonic() < deadline:
-            if not _running(pid):
-                deadline = min(deadline, time.monotonic() + 0.02)  # the loop notices within ticks
-                if self.companion_pid() != pid:
-                    return
-            elif signum == signal.SIGTERM and time.monotonic() > deadline - 8.0:
+        started = time.monotonic()
+        while self.alive() and time.monotonic() - started < 30.0:
+            if signum == signal.SIGTERM and _running(pid) and time.monotonic() - started > 2.0:
                 return  # the companion ignores SIGTERM (the loop stops it in order): nothing to see
             time.sleep(0.02)
 
@@ -243,14 +239,21 @@ def committed(store: Path) -> int:
     raise AssertionError(f"cannot read {store} while the learner writes it")
 
 
-def wait_until_committed(learner: Learner, at_least: int, timeout_s: float = CAMPAIGN_TIMEOUT_S) -> bool:
-    """True once the store holds ``at_least`` evaluations; False if the campaign ended first."""
+def wait_until_committed(
+    learner: Learner, at_least: int, timeout_s: float = CAMPAIGN_TIMEOUT_S, rig: Rig | None = None
+) -> bool:
+    """True once the store holds ``at_least`` evaluations; False if the campaign ended first.
+
+    With ``rig``, a loop that stopped (it follows a dead companion) is started again meanwhile.
+    """
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if committed(learner.store) >= at_least:
             return True
         if not learner.running():
             return committed(learner.store) >= at_least
+        if rig is not None and not rig.alive():
+            rig.start()
         time.sleep(0.002)
     raise AssertionError(f"no {at_least} evaluations within {timeout_s} s:\n{learner.log_tail()}")
 
@@ -369,7 +372,12 @@ class Outcome:
 
 
 def _finish(rig: Rig, learner: Learner, outcome: Outcome, started: float) -> Outcome:
-    status = learner.wait()
+    deadline = time.monotonic() + CAMPAIGN_TIMEOUT_S
+    while learner.running() and time.monotonic() < deadline:
+        if not rig.alive():
+            rig.start()
+        time.sleep(0.02)
+    status = learner.wait(1.0)
     if status != 0:
         raise AssertionError(f"the campaign exited with {status}:\n{learner.log_tail()}")
     rig.stop()
@@ -456,7 +464,7 @@ def loop_faults(folder: Path, seed: int = 2) -> Outcome:
     try:
         learner.start()
         for point, fault in zip(points, faults, strict=True):
-            if not wait_until_committed(learner, point):
+            if not wait_until_committed(learner, point, rig=rig):
                 break
             time.sleep(rng.uniform(0.0, 0.03))
             if not learner.running():
