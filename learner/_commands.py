@@ -175,17 +175,9 @@ def _resolve(args: argparse.Namespace) -> tuple[Any, int]:
     import json
 
     from learner.config import load_config, validate_config
+    from learner.store import stored_meta
 
-    store_path = Path(args.store)
-    stored: dict[str, str] = {}
-    if store_path.is_file() and store_path.stat().st_size > 0:
-        from learner.store import CampaignStore
-
-        store = CampaignStore(store_path, create=False)
-        try:
-            stored = store.meta()
-        finally:
-            store.close()
+    stored = stored_meta(Path(args.store))
     if args.preset is None and args.config is None:
         if "config_json" not in stored:
             raise ConfigError("give --preset NAME or --config FILE (or --store of a campaign to resume)")

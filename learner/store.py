@@ -204,6 +204,23 @@ def check_store_file(path: Path) -> None:
         db.close()
 
 
+def stored_meta(path: Path) -> dict[str, str]:
+    """The meta of an existing store without writing to it: {} for a file a start left without tables."""
+    if not path.is_file() or path.stat().st_size == 0:
+        return {}
+    check_store_file(path)
+    db = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True, timeout=30.0)
+    try:
+        tables = {row[0] for row in db.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+        if "meta" not in tables:
+            return {}
+        return dict(db.execute("SELECT key, value FROM meta").fetchall())
+    except sqlite3.DatabaseError as exc:
+        raise StoreError(damaged_message(path, str(exc))) from None
+    finally:
+        db.close()
+
+
 @dataclass(frozen=True)
 class RecordedEvaluation:
     """What replay needs of a committed evaluation (the full result is parsed on request)."""

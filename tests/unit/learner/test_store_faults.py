@@ -261,3 +261,20 @@ def test___store_left_blank_by_a_failed_seeding___takes_the_corrected_configurat
     assert store.meta()["campaign_seed"] == "2"
     with pytest.raises(StoreError, match="seed 2"):
         run_campaign(small_config("SIPF", evolution={"population": 30}), 3, path)
+
+
+def test___store_killed_before_its_tables_existed___is_started_as_new(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "c.sqlite"
+    db = sqlite3.connect(path)
+    db.execute("PRAGMA journal_mode=WAL")
+    db.close()
+    assert path.stat().st_size > 0
+    assert run(["status", str(path)]) == 2
+    assert "not a campaign store" in capsys.readouterr().err
+    command = ["learn", "--loop", "tcp://127.0.0.1:9", "--store", str(path), "--preset", "SIMFF",
+               "--connect-timeout", "0.2"]
+    assert run(command) == 2
+    err = capsys.readouterr().err
+    assert "did not answer" in err and "not a campaign store" not in err
