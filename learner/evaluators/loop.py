@@ -246,8 +246,10 @@ class LoopEvaluator:
             )
 
     def _mark_down(self, loop: _Loop, why: str, quiet: bool = False) -> None:
+        from learner.client import LoopClientError
+
         if loop.client is not None and why.startswith("FAULT"):
-            with contextlib.suppress(Exception):
+            with contextlib.suppress(LoopClientError):
                 loop.fault_reason = loop.client.status().fault_reason or "unknown"
         if loop.client is not None:
             loop.client.close()
@@ -280,7 +282,10 @@ class LoopEvaluator:
                 self._deliver(held[0], task, held[1])
                 continue
             if held is not None:
-                self._forget(held[0], [held[1].eval_id])
+                # Kept for another plan (a store written by another run): drop it, run this task anew.
+                self._log.warning("kept_result_not_wanted", endpoint=held[0].endpoint,
+                                  eval_id=held[1].eval_id)
+                self._drop_kept(held[0], held[1].result_id)
                 self._attempts[task.index] = max(self._attempts.get(task.index, 0), 1)
             if task.index in self._adopted:
                 if task.kind == "baseline":
@@ -346,6 +351,17 @@ class LoopEvaluator:
                 continue
             self._forget(loop, kept)
         self.acknowledge(sorted(self._held))
+
+    def _drop_kept(self, loop: _Loop, result_id: str) -> None:
+        """``ack`` one kept result nobody wants (every loop version drops an acked result)."""
+        from learner.client import LoopClientError
+
+        if loop.client is None:
+            return
+        try:
+            loop.client.ack(result_id)
+        except LoopClientError as exc:
+            self._mark_down(loop, f"ack failed: {exc}")
 
     def _forget(self, loop: _Loop, eval_ids: Sequence[str]) -> None:
         """Tell ``loop`` to drop these results from its spool (nobody will claim them)."""
