@@ -212,14 +212,19 @@ def check_store_file(path: Path) -> None:
         db.close()
 
 
-def holds_campaign(path: Path) -> bool:
-    """True when ``path`` exists and holds tables: not missing, not 0 bytes, not an SQLite file left empty."""
+def stored_meta(path: Path) -> dict[str, str]:
+    """The meta of an existing store without writing to it: {} for a file a start left without tables."""
     if not path.is_file() or path.stat().st_size == 0:
-        return False
+        return {}
     check_store_file(path)
     db = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True, timeout=30.0)
     try:
-        return db.execute("SELECT 1 FROM sqlite_master WHERE type='table' LIMIT 1").fetchone() is not None
+        tables = {row[0] for row in db.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+        if "meta" not in tables:
+            return {}
+        return dict(db.execute("SELECT key, value FROM meta").fetchall())
+    except sqlite3.DatabaseError as exc:
+        raise StoreError(damaged_message(path, str(exc))) from None
     finally:
         db.close()
 
@@ -366,11 +371,6 @@ class CampaignStore:
 
     def _check_schema(self) -> None:
         tables = {row[0] for row in self._db.execute("SELECT name FROM sqlite_master WHERE type='table'")}
-        if not tables:
-            raise StoreError(
-                f"campaign store {str(self.path)!r} is empty (a start stopped before its first write): "
-                "no campaign was recorded in it; start one with `lgpc learn`/`lgpc campaign --store`"
-            )
         if "meta" not in tables or "evaluations" not in tables:
             raise StoreError(f"{str(self.path)!r} is not a campaign store (no meta or evaluations table)")
 

@@ -40,17 +40,9 @@ def resolve_campaign(args: argparse.Namespace) -> tuple[Any, int]:
     """The campaign's config and seed: from the options, or from an existing store to resume."""
     from learner.config import validate_config
     from learner.presets import load_config
+    from learner.store import stored_meta
 
-    store_path = Path(args.store)
-    stored: dict[str, str] = {}
-    from learner.store import CampaignStore, holds_campaign
-
-    if holds_campaign(store_path):
-        store = CampaignStore(store_path, create=False)
-        try:
-            stored = store.meta()
-        finally:
-            store.close()
+    stored = stored_meta(Path(args.store))
     if args.preset is None and args.config is None:
         if "config_json" not in stored:
             raise ConfigError("give --preset NAME or --config FILE (or --store of a campaign to resume)")

@@ -117,8 +117,8 @@ class Rig:
         deadline = time.monotonic() + READY_TIMEOUT_S
         while not ready.exists():
             if self.process.poll() is not None:
-                code = self.process.returncode
-                raise AssertionError(f"loop exited with {code} before ready:\n{self.log()}")
+                status = self.process.returncode
+                raise AssertionError(f"loop exited with {status} before ready:\n{self.log()}")
             if time.monotonic() > deadline:
                 raise AssertionError(f"loop not ready within {READY_TIMEOUT_S} s:\n{self.log()}")
             time.sleep(0.02)
@@ -152,8 +152,10 @@ class Rig:
         pid = self.companion_pid()
         assert pid is not None, "the loop did not log its companion's pid"
         os.kill(pid, signum)
-        deadline = time.monotonic() + 10.0
-        while self.alive() and time.monotonic() < deadline and _pid_alive(pid):
+        started = time.monotonic()
+        while self.alive() and time.monotonic() - started < 30.0:
+            if signum == signal.SIGTERM and _running(pid) and time.monotonic() - started > 2.0:
+                return  # the companion ignores SIGTERM (the loop stops it in order): nothing to see
             time.sleep(0.02)
 
     def stop(self) -> None:
@@ -161,12 +163,13 @@ class Rig:
             self.signal_loop(signal.SIGTERM)
 
 
-def _pid_alive(pid: int) -> bool:
+def _running(pid: int) -> bool:
+    """True while ``pid`` exists and is not a zombie waiting for its parent."""
     try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
+        with open(f"/proc/{pid}/stat") as stat:
+            return stat.read().split(") ")[-1][0] != "Z"
+    except FileNotFoundError:
         return False
-    return True
 
 
 @dataclass
@@ -189,8 +192,7 @@ class Learner:
         command = _python(
             "-m", "learner.cli", "--log-json", "learn", "--loop", self.endpoint, "--preset", "SIMFF",
             "--config", str(config), "--store", str(self.store), "--seed", str(CAMPAIGN_SEED),
-            "--no-progress",
-            "--no-render", "--connect-timeout", "60",
+            "--no-progress", "--no-render", "--connect-timeout", "60",
         )
         with self.log_path.open("ab") as log:
             self.process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)
@@ -223,24 +225,35 @@ def committed(store: Path) -> int:
     """Evaluations committed so far (0 before the table exists); read-only."""
     if not store.exists() or store.stat().st_size == 0:
         return 0
-    try:
-        db = sqlite3.connect(f"file:{store}?mode=ro", uri=True, timeout=5.0)
+    for _ in range(50):
         try:
-            return int(db.execute("SELECT COUNT(*) FROM evaluations").fetchone()[0])
-        finally:
-            db.close()
-    except sqlite3.Error:
-        return 0
+            db = sqlite3.connect(f"file:{store}?mode=ro", uri=True, timeout=5.0)
+            try:
+                return int(db.execute("SELECT COUNT(*) FROM evaluations").fetchone()[0])
+            finally:
+                db.close()
+        except sqlite3.OperationalError as exc:
+            if "no such table" in str(exc):
+                return 0
+            time.sleep(0.01)
+    raise AssertionError(f"cannot read {store} while the learner writes it")
 
 
-def wait_until_committed(learner: Learner, at_least: int, timeout_s: float = CAMPAIGN_TIMEOUT_S) -> bool:
-    """True once the store holds ``at_least`` evaluations; False if the campaign ended first."""
+def wait_until_committed(
+    learner: Learner, at_least: int, timeout_s: float = CAMPAIGN_TIMEOUT_S, rig: Rig | None = None
+) -> bool:
+    """True once the store holds ``at_least`` evaluations; False if the campaign ended first.
+
+    With ``rig``, a loop that stopped (it follows a dead companion) is started again meanwhile.
+    """
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if committed(learner.store) >= at_least:
             return True
         if not learner.running():
             return committed(learner.store) >= at_least
+        if rig is not None and not rig.alive():
+            rig.start()
         time.sleep(0.002)
     raise AssertionError(f"no {at_least} evaluations within {timeout_s} s:\n{learner.log_tail()}")
 
@@ -260,10 +273,10 @@ def _json_lines(text: str) -> list[dict[str, Any]]:
 
 
 def results_per_index(rig: Rig) -> dict[int, set[str]]:
-    """Result ids the loop produced for each evaluation index, from its log and its trace files.
+    """Result ids the loop spooled for each evaluation index (its ``result`` log lines).
 
-    The trace file of a law result is written before it is spooled, so a result a kill -9 kept the
-    loop from logging is still counted.
+    A result is logged after it is spooled, so a loop killed before spooling it (its trace file
+    may exist) does not count: running that evaluation again is no re-run, nothing was kept.
     """
     produced: dict[int, set[str]] = defaultdict(set)
     for entry in _json_lines(rig.log()):
@@ -271,11 +284,6 @@ def results_per_index(rig: Rig) -> dict[int, set[str]]:
             match = _INDEX.search(str(entry.get("eval_id", "")))
             if match:
                 produced[int(match.group(1))].add(str(entry["result_id"]))
-    if rig.traces.is_dir():
-        for path in rig.traces.glob("*.h5"):
-            match = re.search(r"-e(\d+)-a\d+-(\w+)$", path.stem)
-            if match:
-                produced[int(match.group(1))].add(match.group(2))
     return produced
 
 
@@ -320,6 +328,26 @@ def snapshot(store: Path) -> dict[str, list[tuple[Any, ...]]]:
 
 
 @dataclass
+class Suite:
+    """The three runs of one fault-injection suite."""
+
+    reference: Outcome
+    learner: Outcome
+    loop: Outcome
+
+
+def run_suite(folder: Path, kills: int = 10, seed: int = 1) -> Suite:
+    """The uninterrupted run, the learner faults and the loop faults, side by side (own loops each)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(3) as pool:
+        reference = pool.submit(uninterrupted, folder / "reference")
+        learner = pool.submit(learner_faults, folder / "learner", kills, seed)
+        loop = pool.submit(loop_faults, folder / "loop", seed + 1)
+        return Suite(reference.result(), learner.result(), loop.result())
+
+
+@dataclass
 class Outcome:
     """What one scenario did and found."""
 
@@ -335,10 +363,21 @@ class Outcome:
     duplicate_rows: int = 0
     evaluations: int = 0
     wall_s: float = 0.0
+    faults: list[str] = field(default_factory=list)
+    """Each fault as it was injected: ``name@committed``."""
+
+    @property
+    def loop_side_kills(self) -> int:
+        return self.loop_kills + self.companion_kills
 
 
 def _finish(rig: Rig, learner: Learner, outcome: Outcome, started: float) -> Outcome:
-    status = learner.wait()
+    deadline = time.monotonic() + CAMPAIGN_TIMEOUT_S
+    while learner.running() and time.monotonic() < deadline:
+        if not rig.alive():
+            rig.start()
+        time.sleep(0.02)
+    status = learner.wait(1.0)
     if status != 0:
         raise AssertionError(f"the campaign exited with {status}:\n{learner.log_tail()}")
     rig.stop()
@@ -364,11 +403,15 @@ def uninterrupted(folder: Path) -> Outcome:
         rig.stop()
 
 
-def learner_faults(folder: Path, total: int, kills: int = 10, seed: int = 1) -> Outcome:
+LAST_POINT = 15
+"""Faults go in before this many evaluations are committed (the campaign has about 20)."""
+
+
+def learner_faults(folder: Path, kills: int = 10, seed: int = 1) -> Outcome:
     """kill -9 the learner at ``kills`` seeded points (then one SIGTERM), restarting it each time."""
     folder.mkdir(parents=True, exist_ok=True)
     rng = random.Random(seed)
-    points = sorted(rng.sample(range(1, max(total - 1, kills + 2)), kills + 1))
+    points = sorted(rng.sample(range(1, max(LAST_POINT, kills + 2)), kills + 1))
     signals = [signal.SIGKILL] * kills + [signal.SIGTERM]
     rng.shuffle(signals)
     started = time.perf_counter()
@@ -384,6 +427,7 @@ def learner_faults(folder: Path, total: int, kills: int = 10, seed: int = 1) -> 
             time.sleep(rng.uniform(0.0, 0.03))
             if not learner.running():
                 break
+            outcome.faults.append(f"learner_{signum.name}@{committed(learner.store)}")
             learner.kill(signum)
             if signum == signal.SIGKILL:
                 outcome.learner_kills += 1
@@ -401,13 +445,17 @@ LOOP_FAULTS = ("loop_kill", "loop_kill", "loop_kill", "companion_kill", "compani
                "loop_term", "companion_term")
 
 
-def loop_faults(folder: Path, total: int, seed: int = 2) -> Outcome:
-    """kill -9 and SIGTERM the loop and its companion at seeded points; the loop is started again."""
+def loop_faults(folder: Path, seed: int = 2) -> Outcome:
+    """kill -9 and SIGTERM the loop and its companion at seeded points; the loop is started again.
+
+    The points come early (a loop that restarts hands back several kept results at once, so the
+    count jumps) and all faults go in before the campaign can end.
+    """
     folder.mkdir(parents=True, exist_ok=True)
     rng = random.Random(seed)
     faults = list(LOOP_FAULTS)
     rng.shuffle(faults)
-    points = sorted(rng.sample(range(1, max(total - 1, len(faults) + 2)), len(faults)))
+    points = sorted(rng.sample(range(1, len(faults) + 4), len(faults)))
     started = time.perf_counter()
     rig = Rig(folder)
     rig.start()
@@ -416,12 +464,13 @@ def loop_faults(folder: Path, total: int, seed: int = 2) -> Outcome:
     try:
         learner.start()
         for point, fault in zip(points, faults, strict=True):
-            if not wait_until_committed(learner, point):
+            if not wait_until_committed(learner, point, rig=rig):
                 break
             time.sleep(rng.uniform(0.0, 0.03))
             if not learner.running():
                 break
             signum = signal.SIGKILL if fault.endswith("kill") else signal.SIGTERM
+            outcome.faults.append(f"{fault}@{committed(learner.store)}")
             if fault.startswith("loop"):
                 rig.signal_loop(signum)
             else:

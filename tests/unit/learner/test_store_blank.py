@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from learner.errors import StoreError
-from learner.store import CampaignStore, holds_campaign
+from learner.store import CampaignStore, stored_meta
 
 
 def _empty_wal_file(path: Path) -> None:
@@ -17,28 +17,28 @@ def _empty_wal_file(path: Path) -> None:
     db.close()
 
 
-def test___sqlite_file_without_tables___holds_no_campaign_and_opens_as_a_new_store(tmp_path: Path) -> None:
+def test___sqlite_file_without_tables___has_no_meta_and_opens_as_a_new_store(tmp_path: Path) -> None:
     path = tmp_path / "c.sqlite"
     _empty_wal_file(path)
-    assert not holds_campaign(path)
+    assert stored_meta(path) == {}
     store = CampaignStore(path)
     try:
-        assert store.meta() == {}
+        store.initialise({"preset": "SIMFF"})
     finally:
         store.close()
-    assert holds_campaign(path)
+    assert stored_meta(path)["preset"] == "SIMFF"
 
 
-def test___sqlite_file_without_tables___read_only_open_says_it_is_empty(tmp_path: Path) -> None:
+def test___sqlite_file_without_tables___read_only_open_refuses_it_unchanged(tmp_path: Path) -> None:
     path = tmp_path / "c.sqlite"
     _empty_wal_file(path)
     size = path.stat().st_size
-    with pytest.raises(StoreError, match="is empty"):
+    with pytest.raises(StoreError, match="not a campaign store"):
         CampaignStore(path, create=False)
     assert path.stat().st_size == size
 
 
-def test___missing_or_zero_byte_file___holds_no_campaign(tmp_path: Path) -> None:
-    assert not holds_campaign(tmp_path / "absent.sqlite")
+def test___missing_or_zero_byte_file___has_no_stored_meta(tmp_path: Path) -> None:
+    assert stored_meta(tmp_path / "absent.sqlite") == {}
     (tmp_path / "zero.sqlite").touch()
-    assert not holds_campaign(tmp_path / "zero.sqlite")
+    assert stored_meta(tmp_path / "zero.sqlite") == {}
