@@ -275,6 +275,10 @@ def loop(
         if poller is not None:
             poller.kill()
             poller.wait()
+    except Exception:
+        print(f"loop exit status {process.poll()}; its log:", file=sys.stderr)
+        print((workdir / "loop.log").read_text()[-4000:], file=sys.stderr)
+        raise
     finally:
         process.terminate()
         process.wait(30)
