@@ -35,7 +35,6 @@ from protocol import codec
 from protocol.constants import GUARD_MIN_TICKS, N_SENSORS
 from protocol.errors import ErrorCode
 from protocol.rig import RigConfig
-from rt_loop.daemon.companion import CompanionHandle, start_companion
 from rt_loop.daemon.config import LoopConfig
 from rt_loop.daemon.frames import ToCompanion, ToLoop
 from rt_loop.daemon.jobs import Job, job_from_frame
@@ -60,6 +59,7 @@ from rt_loop.daemon.ring import (
     SampleRing,
     record_sample,
 )
+from rt_loop.daemon.spawn import CompanionHandle, start_companion
 from rt_loop.daemon.spool import check_writable
 from rt_loop.daemon.states import LoopState, check_transition
 from rt_loop.daemon.unpaced import run_ticks, warm_up_run_ticks

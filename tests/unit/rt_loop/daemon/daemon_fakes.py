@@ -15,9 +15,10 @@ from protocol import codec
 from protocol.law import LawSpec
 from protocol.messages import Baseline, Evaluate, Hello, ResultMessage
 from protocol.rig import RigConfig
-from rt_loop.daemon.companion import Companion, ManualCompanion
+from rt_loop.daemon.companion import Companion
 from rt_loop.daemon.config import LoopConfig
 from rt_loop.daemon.loop import LoopDaemon
+from rt_loop.daemon.spawn import ManualCompanion
 
 RIG = RigConfig.model_validate({})
 Q_PA = 137.8

@@ -29,10 +29,11 @@ from protocol.messages import (
     StatusRequest,
     Welcome,
 )
-from rt_loop.daemon.companion import Companion, _child_setup
+from rt_loop.daemon.companion import Companion
 from rt_loop.daemon.link import Link, link_pair
 from rt_loop.daemon.outcome import BaselineRef
 from rt_loop.daemon.ring import SampleRing
+from rt_loop.daemon.spawn import _child_setup
 from tests.unit.rt_loop.daemon.daemon_fakes import ALWAYS_ON, RIG, loop_config
 
 

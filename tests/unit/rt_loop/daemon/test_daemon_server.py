@@ -27,8 +27,9 @@ from protocol.messages import (
     StatusRequest,
     Welcome,
 )
-from rt_loop.daemon.companion import Companion, CompanionThread
+from rt_loop.daemon.companion import Companion
 from rt_loop.daemon.loop import LoopDaemon
+from rt_loop.daemon.spawn import CompanionThread
 from rt_loop.daemon.states import LoopState
 from tests.unit.rt_loop.daemon.daemon_fakes import ALWAYS_ON, RIG, RecordingDaq, loop_config
 
