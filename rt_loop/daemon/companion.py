@@ -1012,6 +1012,15 @@ class Companion:
         self.collector.poll()
         self._finishing = deque(r for r in self._finishing if r.last_k <= self.collector.last_k)
         self._finish_ready(settled=False)
+        if self.unstored:
+            self._retry_unstored()
+        if self.unstored:
+            log.error(
+                "results_not_stored",
+                result_ids=[u.result_id for u in self.unstored],
+                detail=f"the spool {self.config.spool_dir} took no writes; these results were sent but "
+                "are not on disk, so a loop restarted now will not re-send them",
+            )
         if self.server is not None:
             self.server.close(linger_ms=500)
             self.server = None
