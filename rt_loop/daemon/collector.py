@@ -3,8 +3,9 @@
 Every few milliseconds the companion copies what is new in the ring (``RingReader``) and
 hands it here: lateness and compute of every tick go into the run histograms (``status``);
 the settle and window ticks of each job it knows go into that job's ``JobSamples`` (its
-trace, the unforced Cp of a baseline, the window's timing histograms, the plant diagnostics
-C_mu is computed from). All of it is numpy on whole chunks; nothing here runs per tick.
+trace, the unforced Cp of a baseline, the window's timing histograms and longest run of
+missed deadlines, the plant diagnostics C_mu is computed from). All of it is numpy on
+whole chunks; nothing here runs per tick.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from rt_loop.daemon.ring import (
     R_JOB,
     R_K,
     R_LATENESS_NS,
+    R_MISSED,
     Chunk,
     RingArrays,
     RingReader,
@@ -42,6 +44,9 @@ class JobSamples:
     lateness: Histogram = field(default_factory=Histogram)
     compute: Histogram = field(default_factory=Histogram)
     window_rows: int = 0
+    longest_late_run: int = 0
+    """The window's longest run of consecutive missed deadlines (ticks)."""
+    trailing_late_run: int = 0
     m_sum: float = 0.0
     v3_sum: float = 0.0
     lost: int = 0
@@ -121,6 +126,8 @@ class SampleCollector:
             return
         samples.lateness.record_many(ints[window, R_LATENESS_NS])
         samples.compute.record_many(ints[window, R_COMPUTE_NS])
+        longest, samples.trailing_late_run = late_runs(ints[window, R_MISSED] != 0, samples.trailing_late_run)
+        samples.longest_late_run = max(samples.longest_late_run, longest)
         diag = chunk.diag[rows][window]
         samples.m_sum += float(diag[:, 0].sum())
         samples.v3_sum += float(diag[:, 1].sum())
@@ -132,4 +139,24 @@ class SampleCollector:
             samples.unforced_n += take
 
 
-__all__ = ["JobSamples", "SampleCollector"]
+def late_runs(missed: NDArray[np.bool_], carry: int) -> tuple[int, int]:
+    """The longest run of True in ``missed`` and the run still open at its end.
+
+    ``carry`` is the run open before ``missed`` (its first run counts that many more).
+    """
+    n = int(missed.shape[0])
+    if n == 0:
+        return 0, carry
+    edges = np.diff(np.concatenate(([0], missed.astype(np.int8), [0])))
+    starts = np.flatnonzero(edges == 1)
+    ends = np.flatnonzero(edges == -1)
+    if starts.shape[0] == 0:
+        return 0, 0
+    lengths = ends - starts
+    if starts[0] == 0:
+        lengths[0] += carry
+    trailing = int(lengths[-1]) if ends[-1] == n else 0
+    return int(lengths.max()), trailing
+
+
+__all__ = ["JobSamples", "SampleCollector", "late_runs"]

@@ -768,7 +768,7 @@ class Companion:
         context = ResultContext(
             clock=self.clock,
             realtime_granted=self.realtime.granted,
-            max_missed_per_window=self.config.max_missed_per_window,
+            miss_policy=self.config.miss_policy,
             rate_hz=self.rate_hz,
             calibration_hash=self.rig.calibration_hash(),
             daq=self.config.daq,
@@ -783,6 +783,7 @@ class Companion:
             samples.compute,
             trace_ref=trace_ref,
             unforced_cp=samples.unforced_cp(),
+            longest_late_run=samples.longest_late_run,
         )
         diagnostics = self._diagnostics(result.j, samples)
         if diagnostics:

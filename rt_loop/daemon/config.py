@@ -22,6 +22,7 @@ from pydantic_settings import (
 )
 
 from protocol.constants import N_FEEDBACK_SENSORS, N_SENSORS
+from rt_loop.daemon.miss_policy import MissPolicy
 
 DEFAULT_ENDPOINT = "tcp://127.0.0.1:5560"
 REST_S_HARDWARE = 6.0
@@ -82,8 +83,21 @@ class LoopConfig(BaseModel):
         default=Path("~/.local/state/lgpc/spool"), validate_default=True, description="unacknowledged results"
     )
     trace_dir: Path = Field(default=Path("~/.local/state/lgpc/traces"), validate_default=True)
-    max_missed_per_window: int = Field(
-        default=0, ge=0, description="more missed deadlines than this: result invalid"
+    max_missed_per_1e4_ticks: float = Field(
+        default=50.0,
+        ge=0,
+        le=10_000,
+        description="more missed deadlines than this per 10^4 window ticks: result invalid",
+    )
+    max_late_run_ticks: int = Field(
+        default=40,
+        ge=0,
+        description="a run of more consecutive missed deadlines than this in the window: result invalid",
+    )
+    max_missed_per_window: int | None = Field(
+        default=None,
+        ge=0,
+        description="set: more missed deadlines than this voids a window; the two keys above are then unused",
     )
     fault_missed_per_window: int = Field(default=200, ge=0, description="more than this in one window: FAULT")
     fault_invalid_in_row: int = Field(
@@ -155,6 +169,11 @@ class LoopConfig(BaseModel):
                 "set curve_secret_key_file to a zmq certificate (zmq.auth.create_certificates)"
             )
         return self
+
+    @property
+    def miss_policy(self) -> MissPolicy:
+        """The missed-deadline rule of these keys (``max_missed_per_window`` overrides the other two)."""
+        return MissPolicy(self.max_missed_per_1e4_ticks, self.max_late_run_ticks, self.max_missed_per_window)
 
     @property
     def effective_rest_s(self) -> float:

@@ -4,9 +4,11 @@ The tick thread reports a window's counters and kernel statistics (``WindowRepor
 its ``window_done`` frame); the companion adds the timing histograms and the unforced Cp it
 collected from the sample ring.
 
-A result is invalid (the learner re-runs it instead of ranking it) when its window had more
-missed deadlines than allowed, late samples, a non-finite or saturated sensor, DAQ errors,
-a fault, was cut short, or (for a law) no valid baseline to divide by.
+A result is invalid (the learner re-runs it instead of ranking it) when its window missed
+deadlines beyond the ``MissPolicy`` (a rate per 10^4 ticks and a longest run of late ticks,
+or an absolute count when ``max_missed_per_window`` is set), had late samples, a
+non-finite or saturated sensor, DAQ errors, a fault, was cut short, or (for a law) no
+valid baseline to divide by.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from protocol.results import EvaluationResult
 from protocol.version import SOFTWARE_VERSION
 from rt_loop.daemon.frames import WINDOW_STATS_FIELDS
 from rt_loop.daemon.jobs import Job
+from rt_loop.daemon.miss_policy import MissPolicy
 from rt_loop.daemon.timing import Histogram, timing_stats
 from rt_loop.law.kernel import WindowStats
 
@@ -77,7 +80,7 @@ class ResultContext:
 
     clock: str
     realtime_granted: bool
-    max_missed_per_window: int
+    miss_policy: MissPolicy
     rate_hz: int
     calibration_hash: str
     daq: str
@@ -86,15 +89,18 @@ class ResultContext:
     diagnostics: dict[str, float] = field(default_factory=dict)
 
 
-def invalid_reasons(job: Job, report: WindowReport, context: ResultContext) -> list[str]:
-    """Why the window cannot be ranked (empty when it is valid)."""
-    reasons: list[str] = []
+def invalid_reasons(
+    job: Job, report: WindowReport, context: ResultContext, longest_late_run: int = 0
+) -> list[str]:
+    """Why the window cannot be ranked (empty when it is valid).
+
+    ``longest_late_run``: the window's longest run of consecutive missed deadlines (from the
+    sample ring, ``JobSamples.longest_late_run``).
+    """
     stats = report.stats
-    if report.window_missed > context.max_missed_per_window:
-        reasons.append(
-            f"{report.window_missed} missed deadlines in the window "
-            f"(max_missed_per_window = {context.max_missed_per_window})"
-        )
+    reasons = context.miss_policy.violations(
+        report.window_missed, stats.window_ticks, longest_late_run, context.rate_hz
+    )
     if report.late_samples:
         reasons.append(f"{report.late_samples} late samples reported by the DAQ")
     if stats.nonfinite_ticks:
@@ -118,10 +124,11 @@ def build_result(
     *,
     trace_ref: str | None,
     unforced_cp: np.ndarray | None = None,
+    longest_late_run: int = 0,
 ) -> tuple[EvaluationResult, ArrayPayload | None]:
     """The job's EvaluationResult and, for a baseline, its unforced Cp (N x 16 rows) as a 16 x N payload."""
     stats = report.stats
-    reasons = invalid_reasons(job, report, context)
+    reasons = invalid_reasons(job, report, context, longest_late_run)
     baseline = context.baseline
     j: float | None = None
     baseline_mean: float | None = None
@@ -187,6 +194,7 @@ def unforced_array(payload: ArrayPayload) -> np.ndarray:
 
 __all__ = [
     "BaselineRef",
+    "MissPolicy",
     "ResultContext",
     "WindowReport",
     "build_result",

@@ -3,8 +3,9 @@
 For ``seconds`` the loop's own clock (sleep then spin to each 2 kHz deadline, with the
 loop's real-time setup: SCHED_FIFO, CPU, mlockall, timer slack) runs with no work at all.
 From the wake-up lateness and missed deadlines it reports, per window of ``window_s``, how
-many deadlines a window misses, the longest run of late ticks, and so which
-``max_missed_per_window`` / ``fault_missed_per_window`` settings the host holds, and
+many deadlines a window misses (per 10^4 ticks), its longest run of late ticks, and so which
+``max_missed_per_1e4_ticks`` / ``max_late_run_ticks`` (or, when set, ``max_missed_per_window``)
+and ``fault_missed_per_window`` settings the host holds, and
 what to change (PREEMPT_RT, isolcpus, nohz_full, IRQ affinity, frequency governor, idle
 states) when it does not.
 """
@@ -16,22 +17,26 @@ import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TypeVar
 
 from rt_loop.daemon.config import LoopConfig
 from rt_loop.daemon.realtime import apply_realtime, default_cpu, drop_realtime
 from rt_loop.daemon.timing import Histogram, wait_until
 
 PERIOD_NS = 500_000
+Number = TypeVar("Number", int, float)
 
 
 @dataclass(frozen=True)
 class FloorRun:
-    """The empty loop: lateness, misses per window, longest run of consecutive late ticks."""
+    """The empty loop: lateness, and per window its ticks, misses and longest run of late ticks."""
 
     ticks: int
     lateness: Histogram
     missed: int
+    ticks_per_window: list[int]
     missed_per_window: list[int]
+    late_run_per_window: list[int]
     longest_late_run: int
     sched_fifo: bool
     realtime_missing: list[str]
@@ -76,24 +81,34 @@ def run_empty_loop(seconds: float, config: LoopConfig) -> FloorRun:
     per_window = max(1, round(config.window_s * 1e9 / PERIOD_NS))
     n_ticks = max(1, int(seconds * 1e9 / PERIOD_NS))
     lateness = Histogram()
-    windows = [0] * math.ceil(n_ticks / per_window)
-    missed = longest = run = 0
+    n_windows = math.ceil(n_ticks / per_window)
+    windows = [0] * n_windows
+    runs = [0] * n_windows
+    sizes = [min(per_window, n_ticks - w * per_window) for w in range(n_windows)]
+    missed = longest = run = window_run = 0
     try:
         t0 = time.perf_counter_ns() + PERIOD_NS
         for k in range(n_ticks):
             deadline = t0 + k * PERIOD_NS
             wake = wait_until(deadline, margin_ns)
             lateness.record(wake - deadline)
+            w = k // per_window
+            if w * per_window == k:
+                window_run = 0
             if time.perf_counter_ns() > deadline + PERIOD_NS:
                 missed += 1
-                windows[k // per_window] += 1
+                windows[w] += 1
                 run += 1
+                window_run += 1
+                runs[w] = max(runs[w], window_run)
                 longest = max(longest, run)
             else:
-                run = 0
+                run = window_run = 0
     finally:
         drop_realtime(report)
-    return FloorRun(n_ticks, lateness, missed, windows, longest, report.sched_fifo, list(report.missing))
+    return FloorRun(
+        n_ticks, lateness, missed, sizes, windows, runs, longest, report.sched_fifo, list(report.missing)
+    )
 
 
 def _read(path: str) -> str:
@@ -118,9 +133,54 @@ def host_facts(cpu: int | None) -> HostFacts:
     return HostFacts(preempt_rt, _read("/proc/cmdline"), governors, states, cpu, affinity)
 
 
-def _percentile(values: list[int], q: float) -> int:
+def _percentile(values: list[Number], q: float) -> Number:
+    """The q-quantile of ``values`` (nearest rank; the values are never empty here)."""
     ordered = sorted(values)
-    return ordered[min(len(ordered) - 1, max(0, math.ceil(q * len(ordered)) - 1))] if ordered else 0
+    return ordered[min(len(ordered) - 1, max(0, math.ceil(q * len(ordered)) - 1))]
+
+
+def _rate_ceiling(value: float) -> float:
+    """``value`` rounded up to one decimal (a setting that holds it)."""
+    return math.ceil(value * 10 - 1e-9) / 10
+
+
+def _judge_rate(
+    out: Verdict, over: int, n_windows: int, rates: list[float], late_runs: list[int], config: LoopConfig
+) -> None:
+    """The verdict under ``max_missed_per_1e4_ticks`` and ``max_late_run_ticks`` (the default rule)."""
+    keys = (
+        f"max_missed_per_1e4_ticks = {config.max_missed_per_1e4_ticks:g} and "
+        f"max_late_run_ticks = {config.max_late_run_ticks}"
+    )
+    rate_needed = _rate_ceiling(_percentile(rates, 0.99))
+    run_needed = _percentile(late_runs, 0.99)
+    holds = f"max_missed_per_1e4_ticks = {rate_needed:g} and max_late_run_ticks = {run_needed}"
+    if over:
+        out.holds = False
+        out.lines.append(
+            f"this host does not hold {keys}: an empty loop already breaks them in {over} of {n_windows} "
+            f"windows; it holds {holds} (99 % of windows; the loop's own work comes on top, so leave "
+            "margin), or make the host real-time (below)"
+        )
+    else:
+        out.lines.append(
+            f"this host holds {keys} (the empty loop needs {holds}; the rest is margin for the loop's work)"
+        )
+
+
+def _judge_count(out: Verdict, over: int, windows: list[int], limit: int) -> None:
+    """The verdict under ``max_missed_per_window`` (set, it overrides the rate rule)."""
+    needed = _percentile(windows, 0.99)
+    if over:
+        out.holds = False
+        out.lines.append(
+            f"this host does not hold max_missed_per_window = {limit}: an empty loop already misses more "
+            f"in {over} windows; it holds max_missed_per_window = {needed} (99 % of windows), or unset "
+            "max_missed_per_window to use max_missed_per_1e4_ticks and max_late_run_ticks, or make the "
+            "host real-time (below)"
+        )
+    else:
+        out.lines.append(f"this host holds max_missed_per_window = {limit}")
 
 
 def verdict(run: FloorRun, facts: HostFacts, config: LoopConfig) -> Verdict:
@@ -129,7 +189,15 @@ def verdict(run: FloorRun, facts: HostFacts, config: LoopConfig) -> Verdict:
     lat = run.lateness
     per_1e4 = run.missed * 1e4 / max(run.ticks, 1)
     windows = run.missed_per_window
-    over = sum(1 for n in windows if n > config.max_missed_per_window)
+    rates = [m * 1e4 / max(n, 1) for m, n in zip(windows, run.ticks_per_window, strict=True)]
+    late_runs = run.late_run_per_window
+    policy = config.miss_policy
+    rate_hz = round(1e9 / PERIOD_NS)
+    over = sum(
+        1
+        for m, n, r in zip(windows, run.ticks_per_window, late_runs, strict=True)
+        if policy.violations(m, n, r, rate_hz)
+    )
     faults = sum(1 for n in windows if n > config.fault_missed_per_window)
     out.lines += [
         f"empty loop: {run.ticks} ticks at 2 kHz, {'SCHED_FIFO' if run.sched_fifo else 'not real-time'}"
@@ -138,21 +206,15 @@ def verdict(run: FloorRun, facts: HostFacts, config: LoopConfig) -> Verdict:
         f"p99.9 {lat.quantile_us(0.999):.0f} us, max {lat.max_us:.0f} us",
         f"missed deadlines: {run.missed} ({per_1e4:.2f} per 10^4 ticks), longest run of late ticks "
         f"{run.longest_late_run}",
-        f"per {config.window_s:g} s window: missed {min(windows)}..{max(windows)} (median "
-        f"{_percentile(windows, 0.5)}); {over} of {len(windows)} windows over max_missed_per_window = "
-        f"{config.max_missed_per_window}, {faults} over fault_missed_per_window = "
+        f"per {config.window_s:g} s window ({len(windows)}): missed {min(windows)}..{max(windows)} (median "
+        f"{_percentile(windows, 0.5)}), {min(rates):.2f}..{max(rates):.2f} per 10^4 ticks, longest late run "
+        f"{min(late_runs)}..{max(late_runs)} ticks; {faults} over fault_missed_per_window = "
         f"{config.fault_missed_per_window}",
     ]
-    needed = _percentile(windows, 0.99)
-    if over:
-        out.holds = False
-        out.lines.append(
-            f"this host does not hold max_missed_per_window = {config.max_missed_per_window}: an empty loop "
-            f"already misses more in {over} windows; it holds max_missed_per_window = {needed} "
-            "(99 % of windows), or make the host real-time (below)"
-        )
+    if policy.max_missed_per_window is not None:
+        _judge_count(out, over, windows, policy.max_missed_per_window)
     else:
-        out.lines.append(f"this host holds max_missed_per_window = {config.max_missed_per_window}")
+        _judge_rate(out, over, len(windows), rates, late_runs, config)
     if faults:
         out.holds = False
         out.lines.append(

@@ -99,7 +99,9 @@ def test___unpaced_loop___baseline_periodic_forcing_feedback_and_replay(tmp_path
 
 def test___paced_loop___reports_software_clock_timing(tmp_path: Path) -> None:
     # a shared test machine misses deadlines (no SCHED_FIFO here); what matters is that they are reported
-    settings = ["--set", "fault_missed_per_window=1000000"]
+    # 50 per 10^4 ticks: a 0.5 s window of 1000 ticks allows 5 (the run limit is out of the way here)
+    rate = ["--set", "max_missed_per_1e4_ticks=50", "--set", "max_late_run_ticks=1000000"]
+    settings = ["--set", "fault_missed_per_window=1000000", *rate]
     with loop_process(tmp_path, *settings) as loop, LoopClient("paced", timeout_s=30) as client:
         client.connect(loop.endpoint)
         assert client.hello().clock == "software"
@@ -113,7 +115,7 @@ def test___paced_loop___reports_software_clock_timing(tmp_path: Path) -> None:
             assert timing.lateness_p999_us <= max(timing.lateness_max_us, 1.0)
             assert 0 < timing.compute_p50_us <= timing.compute_p99_us <= max(timing.compute_max_us, 1.0)
             missed_reason = any("missed deadlines" in r for r in result.invalid_reasons)
-            assert missed_reason == (timing.missed_deadlines > 0)
+            assert missed_reason == (timing.missed_deadlines > 5)
         assert result.duty_cycle == [pytest.approx(1 / 3, abs=0.002)] * 4
         status = client.status()
         assert status.run_timing is not None and status.run_timing.ticks >= 2400

@@ -306,6 +306,10 @@ def test___missed_deadlines___invalidate_and_past_the_limit_fault(tmp_path: Path
     assert result.timing.missed_deadlines >= 90
     assert result.timing.lateness_max_us >= 49_000
     assert not result.valid and "missed deadlines" in result.invalid_reasons[0]
+    assert "over max_missed_per_1e4_ticks" in result.invalid_reasons[0]
+    # the stall is one run of late ticks; the companion measures it from the ring's per-tick flags
+    run = next(r for r in result.invalid_reasons if "in a row" in r)
+    assert int(run.split()[0]) >= 90 and "over max_late_run_ticks" in run
     assert daemon.state is LoopState.FAULT and "missed deadlines" in (daemon.fault_reason or "")
 
 
