@@ -67,9 +67,14 @@ class Verdict:
     holds: bool = True
 
 
-def run_empty_loop(seconds: float, config: LoopConfig) -> FloorRun:
-    """The loop's clock with its real-time setup and no work, for ``seconds``."""
-    cpu = config.cpu if config.cpu is not None else default_cpu()
+def loop_cpu(config: LoopConfig) -> int | None:
+    """The CPU the loop would be pinned to (read before pinning: afterwards only that one is left)."""
+    return config.cpu if config.cpu is not None else default_cpu()
+
+
+def run_empty_loop(seconds: float, config: LoopConfig, cpu: int | None = None) -> FloorRun:
+    """The loop's clock with its real-time setup and no work, for ``seconds``, on ``cpu`` or the loop's."""
+    cpu = cpu if cpu is not None else loop_cpu(config)
     report = apply_realtime(
         enabled=config.realtime,
         priority=config.rt_priority,
@@ -105,10 +110,9 @@ def run_empty_loop(seconds: float, config: LoopConfig) -> FloorRun:
             else:
                 run = window_run = 0
     finally:
+        granted = report.sched_fifo
         drop_realtime(report)
-    return FloorRun(
-        n_ticks, lateness, missed, sizes, windows, runs, longest, report.sched_fifo, list(report.missing)
-    )
+    return FloorRun(n_ticks, lateness, missed, sizes, windows, runs, longest, granted, list(report.missing))
 
 
 def _read(path: str) -> str:
@@ -260,8 +264,8 @@ def verdict(run: FloorRun, facts: HostFacts, config: LoopConfig) -> Verdict:
 
 def check_realtime(config: LoopConfig, seconds: float) -> tuple[Verdict, FloorRun]:
     """Measure, then judge; the caller prints ``verdict.lines`` and ``verdict.advice``."""
-    run = run_empty_loop(seconds, config)
-    cpu = config.cpu if config.cpu is not None else default_cpu()
+    cpu = loop_cpu(config)
+    run = run_empty_loop(seconds, config, cpu)
     return verdict(run, host_facts(cpu), config), run
 
 

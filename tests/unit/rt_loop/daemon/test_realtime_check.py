@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import pytest
 
+from rt_loop.daemon import realtime_check
 from rt_loop.daemon.config import LoopConfig
 from rt_loop.daemon.main import main
-from rt_loop.daemon.realtime_check import FloorRun, HostFacts, run_empty_loop, verdict
+from rt_loop.daemon.realtime import RealtimeReport
+from rt_loop.daemon.realtime_check import FloorRun, HostFacts, check_realtime, run_empty_loop, verdict
 from rt_loop.daemon.timing import Histogram
 
 QUIET = HostFacts(
@@ -140,3 +142,21 @@ def test___check_realtime_flag___prints_the_verdict(capsys: pytest.CaptureFixtur
     assert status in (0, 1)
     assert "empty loop: 400 ticks at 2 kHz, not real-time" in out and "per 0.1 s window" in out
     assert ("this host holds" in out) == (status == 0)
+
+
+def test___granted_sched_fifo___is_reported_as_granted(monkeypatch: pytest.MonkeyPatch) -> None:
+    granted = RealtimeReport(requested=True, sched_fifo=True, priority=80)
+    monkeypatch.setattr(realtime_check, "apply_realtime", lambda **_: granted)
+    monkeypatch.setattr(realtime_check, "drop_realtime", lambda report: setattr(report, "sched_fifo", False))
+    run = run_empty_loop(0.01, LoopConfig(window_s=0.01))
+    assert run.sched_fifo and not granted.sched_fifo  # dropped after the run, reported as it ran
+
+
+def test___advice___names_the_loop_cpu_chosen_before_pinning(monkeypatch: pytest.MonkeyPatch) -> None:
+    seen: list[int | None] = []
+    answers = iter([1, None])  # once pinned, the process has one CPU left and default_cpu() says None
+    monkeypatch.setattr(realtime_check, "default_cpu", lambda: next(answers))
+    monkeypatch.setattr(realtime_check, "apply_realtime", lambda **_: RealtimeReport(requested=True))
+    monkeypatch.setattr(realtime_check, "host_facts", lambda cpu: seen.append(cpu) or QUIET)
+    check_realtime(LoopConfig(window_s=0.01), 0.01)
+    assert seen == [1]
