@@ -157,6 +157,11 @@ def test___advice___names_the_loop_cpu_chosen_before_pinning(monkeypatch: pytest
     answers = iter([1, None])  # once pinned, the process has one CPU left and default_cpu() says None
     monkeypatch.setattr(realtime_check, "default_cpu", lambda: next(answers))
     monkeypatch.setattr(realtime_check, "apply_realtime", lambda **_: RealtimeReport(requested=True))
-    monkeypatch.setattr(realtime_check, "host_facts", lambda cpu: seen.append(cpu) or QUIET)
+
+    def facts(cpu: int | None) -> HostFacts:
+        seen.append(cpu)
+        return QUIET
+
+    monkeypatch.setattr(realtime_check, "host_facts", facts)
     check_realtime(LoopConfig(window_s=0.01), 0.01)
     assert seen == [1]
