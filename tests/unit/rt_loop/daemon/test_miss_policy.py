@@ -11,6 +11,7 @@ from protocol.messages import Baseline
 from rt_loop.daemon.collector import late_runs
 from rt_loop.daemon.config import LoopConfig
 from rt_loop.daemon.jobs import baseline_job
+from rt_loop.daemon.main import main
 from rt_loop.daemon.miss_policy import MissPolicy
 from rt_loop.daemon.outcome import ResultContext, WindowReport, invalid_reasons
 from rt_loop.law.kernel import WindowStats
@@ -134,3 +135,11 @@ def test___late_runs_over_chunks___equal_one_pass(flags: list[bool], n_chunks: i
 def test___policy_type___is_what_the_config_builds() -> None:
     config = LoopConfig(max_missed_per_1e4_ticks=2.5, max_late_run_ticks=7)
     assert config.miss_policy == MissPolicy(2.5, 7, None)
+
+
+def test___bad_limit_on_the_command_line___is_one_line_naming_the_key(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    assert main(["loop", "--set", "max_late_run_ticks=-1", "--print-config"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "max_late_run_ticks" in err and "greater than or equal to 0" in err
