@@ -119,12 +119,18 @@ def _events(loop: LoopProcess) -> list[dict[str, Any]]:
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test___signal_mid_evaluation___stops_cleanly_with_valves_off(tmp_path: Path, sig: signal.Signals) -> None:
-    with loop_process(tmp_path) as loop, LoopClient("sig", timeout_s=30) as client:
+    # this test is about signals: a loaded machine's missed deadlines must not void the baseline
+    with (
+        loop_process(tmp_path, "--set", "max_missed_per_window=1000000") as loop,
+        LoopClient("sig", timeout_s=30) as client,
+    ):
         client.connect(loop.endpoint)
         client.hello()
         client.baseline(window_s=0.5, settle_s=0.0)
         client.submit(PERIODIC, window_s=20.0, settle_s=0.0)
-        while client.status().state != "EVALUATING":
+        deadline = time.monotonic() + 60.0
+        while (state := client.status().state) != "EVALUATING":
+            assert time.monotonic() < deadline, f"the law never started (state {state})"
             time.sleep(0.02)
         assert loop.stop(sig) == 0
     events = _events(loop)
