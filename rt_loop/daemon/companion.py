@@ -203,6 +203,7 @@ class Companion:
             self.config.endpoint,
             max_message_bytes=self.config.max_message_bytes,
             curve_secret_key_file=self.config.curve_secret_key_file,
+            curve_allowed_clients_dir=self.config.curve_allowed_clients_dir,
             io_thread_priority=max(1, self.config.rt_priority - 20) if rt and _has_fifo() else None,
         )
         return self.server.endpoint

@@ -39,6 +39,10 @@ class LoopConfig(BaseModel):
     curve_secret_key_file: Path | None = Field(
         default=None, description="zmq certificate (zmq.auth) enabling CURVE"
     )
+    curve_allowed_clients_dir: Path | None = Field(
+        default=None,
+        description="folder of client public keys (NAME.key from lgpc keys): only they get answers",
+    )
     daq: Literal["sim", "nidaqmx"] = "sim"
     rig_file: Path | None = Field(default=None, description="RigConfig TOML; None uses the default rig")
     paced: bool = Field(
@@ -154,6 +158,14 @@ class LoopConfig(BaseModel):
                 f"endpoint {self.endpoint!r} is not loopback; binding elsewhere needs CURVE: "
                 "set curve_secret_key_file to a zmq certificate (zmq.auth.create_certificates)"
             )
+        if self.curve_allowed_clients_dir is not None:
+            if self.curve_secret_key_file is None:
+                raise ValueError(
+                    "curve_allowed_clients_dir needs curve_secret_key_file (the loop's own CURVE key)"
+                )
+            from rt_loop.daemon.curve_auth import allowed_client_keys
+
+            allowed_client_keys(self.curve_allowed_clients_dir)
         return self
 
     @property

@@ -13,11 +13,15 @@ import secrets
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import zmq
 from pydantic import BaseModel
 
 from protocol.codec import encode
+
+if TYPE_CHECKING:
+    from zmq.auth.thread import ThreadAuthenticator
 
 
 @dataclass
@@ -43,6 +47,7 @@ class LoopServer:
         *,
         max_message_bytes: int,
         curve_secret_key_file: Path | None = None,
+        curve_allowed_clients_dir: Path | None = None,
         io_thread_priority: int | None = None,
         io_thread_cpu: int | None = None,
     ) -> None:
@@ -71,6 +76,11 @@ class LoopServer:
             self.socket.curve_secretkey = secret
             self.socket.curve_publickey = public
             self.socket.curve_server = True
+        self.authenticator: ThreadAuthenticator | None = None
+        if curve_allowed_clients_dir is not None:
+            from rt_loop.daemon.curve_auth import start_allow_list
+
+            self.authenticator = start_allow_list(self.context, curve_allowed_clients_dir)
         self.socket.bind(endpoint)
         self.endpoint: str = self.socket.getsockopt_string(zmq.LAST_ENDPOINT)
         self.fd: int = int(self.socket.getsockopt(zmq.FD))
@@ -159,6 +169,8 @@ class LoopServer:
     def close(self, linger_ms: int = 0) -> None:
         """Close the socket (waiting up to ``linger_ms`` for queued sends) and the context."""
         self.socket.close(linger=linger_ms)
+        if self.authenticator is not None:
+            self.authenticator.stop()
         self.context.term()
 
 

@@ -87,3 +87,53 @@ def test___bad_key_files___one_line(tmp_path: Path, capsys: pytest.CaptureFixtur
     assert "--client-key needs --server-key" in capsys.readouterr().err
     assert main(["keys", "../evil", "--dir", str(keys)]) == 2
     assert "plain file name" in capsys.readouterr().err
+
+
+def test___allow_list___only_listed_client_keys_get_answers(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    keys = tmp_path / "keys"
+    allowed = tmp_path / "allowed"
+    keys.mkdir()
+    allowed.mkdir()
+    for name in ("rig-a", "learner", "other"):
+        assert main(["keys", name, "--dir", str(keys)]) == 0
+    capsys.readouterr()
+    (allowed / "learner.key").write_bytes((keys / "learner.key").read_bytes())
+    curve = ["--set", f"curve_secret_key_file={keys / 'rig-a.key_secret'}"]
+    curve += ["--set", f"curve_allowed_clients_dir={allowed}"]
+    with loop_process(tmp_path, "--unpaced", *curve) as loop:
+        server = ["--loop", loop.endpoint, "--server-key", str(keys / "rig-a.key")]
+        assert main(["rig", "status", *server, "--client-key", str(keys / "learner.key_secret")]) == 0
+        assert "IDLE" in capsys.readouterr().out
+        for wrong in (["--client-key", str(keys / "other.key_secret")], []):
+            status = main(["rig", "status", *server, "--timeout", "0.5", *wrong])
+            err = capsys.readouterr().err
+            assert status == 2 and f"no answer from {loop.endpoint} within 0.5 s" in err
+        assert main(["rig", "status", *server, "--client-key", str(keys / "learner.key_secret")]) == 0
+
+
+def test___allow_list_without_keys___loop_refuses_to_start(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    base = [sys.executable, "-m", "rt_loop", "loop", "--daq", "sim", "--print-config"]
+    secret = tmp_path / "rig.key_secret"
+    runs = {
+        "holds no NAME.key certificate": ["--set", f"curve_allowed_clients_dir={empty}"],
+        "is not a directory": ["--set", f"curve_allowed_clients_dir={tmp_path / 'missing'}"],
+    }
+    for expected, extra in runs.items():
+        done = subprocess.run(
+            [*base, "--set", f"curve_secret_key_file={secret}", *extra],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        assert done.returncode == 2 and expected in done.stderr, done.stderr
+    done = subprocess.run(
+        [*base, "--set", f"curve_allowed_clients_dir={empty}"], capture_output=True, text=True, timeout=60
+    )
+    assert done.returncode == 2 and "needs curve_secret_key_file" in done.stderr, done.stderr
