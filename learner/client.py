@@ -13,8 +13,10 @@ import itertools
 import math
 import threading
 import time
+import zlib
 from collections import deque
 from collections.abc import Iterator
+from pathlib import Path
 from types import TracebackType
 from typing import Any, TypeVar
 from uuid import uuid4
@@ -45,6 +47,8 @@ from protocol.messages import (
     ResultMessage,
     Status,
     StatusRequest,
+    TraceChunk,
+    TraceRequest,
     Welcome,
     replay_ticks,
 )
@@ -341,6 +345,49 @@ class LoopClient:
         """Leave FAULT (valves stay OFF; the loop returns to IDLE)."""
         self._expect(self._request(Reset(id=self._next_id())), Ok)
 
+    def fetch_trace(self, result_id: str, dest_path: str | Path, chunk_bytes: int = 1 << 19) -> Path:
+        """Copy result ``result_id``'s HDF5 trace from the loop to ``dest_path`` in chunks; check its CRC-32.
+
+        Written to ``dest_path`` + ``.part`` and renamed once complete and checked, so a broken
+        transfer never leaves a file that looks whole. No lease needed.
+        """
+        dest = Path(dest_path)
+        partial = dest.with_name(dest.name + ".part")
+        try:
+            total, crc = self._fetch_chunks(result_id, partial, chunk_bytes)
+        except BaseException:
+            partial.unlink(missing_ok=True)
+            raise
+        written, got = partial.stat().st_size, _file_crc32(partial)
+        if (written, got) != (total, crc):
+            partial.unlink()
+            raise LoopClientError(
+                f"the trace of {result_id} arrived damaged ({written} of {total} bytes, "
+                f"CRC-32 {got:08x}, expected {crc:08x}); fetch it again"
+            )
+        partial.replace(dest)
+        return dest
+
+    def _fetch_chunks(self, result_id: str, partial: Path, chunk_bytes: int) -> tuple[int, int]:
+        """Write the trace's chunks to ``partial``; the (total_bytes, crc32) the loop announced."""
+        offset, announced = 0, None
+        with partial.open("wb") as out:
+            while True:
+                request = TraceRequest(
+                    id=self._next_id(), result_id=result_id, offset=offset, max_bytes=chunk_bytes
+                )
+                chunk = self._expect(self._request(request), TraceChunk)
+                if announced is None:
+                    announced = (chunk.total_bytes, chunk.crc32)
+                elif (chunk.total_bytes, chunk.crc32) != announced:
+                    raise LoopClientError(
+                        f"the trace of {result_id} changed on the loop while it was fetched"
+                    )
+                out.write(chunk.data)
+                offset += len(chunk.data)
+                if offset >= chunk.total_bytes or not chunk.data:
+                    return announced
+
     def heartbeat(self) -> HeartbeatReply:
         """One heartbeat on the main socket (what ``heartbeat=False`` callers must do regularly)."""
         return self._expect(self._request(HeartbeatRequest(id=self._next_id())), HeartbeatReply)
@@ -424,6 +471,14 @@ class LoopClient:
         if isinstance(reply, Error):
             raise LoopRejectedError(reply.code, reply.message)
         raise LoopClientError(f"expected {kind.__name__}, the loop replied {reply.type}")
+
+
+def _file_crc32(path: Path) -> int:
+    crc = 0
+    with path.open("rb") as handle:
+        while block := handle.read(1 << 20):
+            crc = zlib.crc32(block, crc)
+    return crc
 
 
 __all__ = ["LoopClient", "LoopClientError", "LoopRejectedError", "LoopTimeoutError"]

@@ -52,6 +52,8 @@ class ErrorCode(StrEnum):
     """A queued evaluation was dropped by an ``abort``."""
     LEASE_LAPSED = "lease_lapsed"
     """A queued evaluation was dropped because the lease lapsed or the client said ``bye``."""
+    NO_TRACE = "no_trace"
+    """No trace of that result is in the loop's ``trace_dir`` (not recorded, or pruned)."""
     SHUTTING_DOWN = "shutting_down"
     """The loop is stopping and accepts no new work."""
     INTERNAL = "internal"

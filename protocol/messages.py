@@ -127,13 +127,44 @@ class Bye(_Request):
     type: Literal["bye"] = "bye"
 
 
+class TraceRequest(_Request):
+    """Ask for ``max_bytes`` of result ``result_id``'s HDF5 trace from byte ``offset``; anyone may ask."""
+
+    type: Literal["trace"] = "trace"
+    result_id: Name
+    offset: Annotated[int, Field(ge=0)] = 0
+    max_bytes: Annotated[int, Field(ge=1, le=1 << 28)] = 1 << 19
+
+
 Request = Annotated[
-    Hello | Evaluate | Baseline | StatusRequest | Abort | Ack | Forget | HeartbeatRequest | Reset | Bye,
+    Hello
+    | Evaluate
+    | Baseline
+    | StatusRequest
+    | Abort
+    | Ack
+    | Forget
+    | HeartbeatRequest
+    | Reset
+    | Bye
+    | TraceRequest,
     Field(discriminator="type"),
 ]
 REQUEST_ADAPTER: TypeAdapter[Request] = TypeAdapter(Request)
 REQUEST_TYPES: frozenset[str] = frozenset(
-    ("hello", "evaluate", "baseline", "status", "abort", "ack", "forget", "heartbeat", "reset", "bye")
+    (
+        "hello",
+        "evaluate",
+        "baseline",
+        "status",
+        "abort",
+        "ack",
+        "forget",
+        "heartbeat",
+        "reset",
+        "bye",
+        "trace",
+    )
 )
 
 
@@ -334,13 +365,24 @@ class Ok(_Message):
     detail: str = ""
 
 
+class TraceChunk(_Message):
+    """Reply to ``trace``: ``data`` is the trace file's bytes from ``offset`` (empty at or past its end)."""
+
+    type: Literal["trace_chunk"] = "trace_chunk"
+    result_id: str
+    offset: int
+    data: bytes
+    total_bytes: int = Field(description="the whole file's length")
+    crc32: int = Field(description="zlib.crc32 of the whole file, to check the assembled copy")
+
+
 Reply = Annotated[
-    Welcome | Accepted | Rejected | ResultMessage | Status | Error | HeartbeatReply | Ok,
+    Welcome | Accepted | Rejected | ResultMessage | Status | Error | HeartbeatReply | Ok | TraceChunk,
     Field(discriminator="type"),
 ]
 REPLY_ADAPTER: TypeAdapter[Reply] = TypeAdapter(Reply)
 REPLY_TYPES: frozenset[str] = frozenset(
-    ("welcome", "accepted", "rejected", "result", "status", "error", "heartbeat", "ok")
+    ("welcome", "accepted", "rejected", "result", "status", "error", "heartbeat", "ok", "trace_chunk")
 )
 
 Message = Request | Reply

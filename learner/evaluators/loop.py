@@ -608,11 +608,31 @@ class LoopEvaluator:
             return
         self._tasks.pop(index, None)
         self._delivered.add(index)
-        short, full = _law_traces(message.result, task)
+        short, full = self._law_traces_of(loop, task, message)
         companions = self._take_companions(loop, index)
         self._ready.append(
             Completed(index, message.result, short, full, loop.endpoint, companions, message.result_id)
         )
+
+    def _law_traces_of(
+        self, loop: _Loop, task: EvaluationTask, message: Any
+    ) -> tuple[TraceBlob | None, TraceBlob | None]:
+        """The law's traces: from the loop's HDF5 file in place when on this host, else over the protocol."""
+        ref = message.result.trace_ref
+        if ref is None or Path(ref).is_file():
+            return _law_traces(message.result, task)
+        import tempfile
+
+        from learner.client import LoopClientError
+
+        with tempfile.TemporaryDirectory(prefix="lgpc-trace-") as folder:
+            try:
+                fetched = loop.client.fetch_trace(message.result_id, Path(folder) / Path(ref).name)
+            except LoopClientError as exc:
+                self._log.warning("trace_fetch_failed", endpoint=loop.endpoint, result_id=message.result_id,
+                                  reason=str(exc))
+                return None, None
+            return _law_traces(message.result, task, fetched)
 
     def _take_companions(self, loop: _Loop, index: int) -> tuple[Companion, ...]:
         """Baselines this loop measured on its own since its last delivered result."""
@@ -649,13 +669,16 @@ class LoopEvaluator:
             self._delivered.add(index)
 
 
-def _law_traces(result: EvaluationResult, task: EvaluationTask) -> tuple[TraceBlob | None, TraceBlob | None]:
-    """The short and full traces of a law's window, read from the loop's HDF5 file when it is local."""
-    if result.trace_ref is None or not Path(result.trace_ref).is_file():
+def _law_traces(
+    result: EvaluationResult, task: EvaluationTask, path: Path | None = None
+) -> tuple[TraceBlob | None, TraceBlob | None]:
+    """The short and full traces of a law's window from the loop's HDF5 file (``path``: a fetched copy)."""
+    source = path if path is not None else result.trace_ref
+    if source is None or not Path(source).is_file():
         return None, None
     import h5py
 
-    with h5py.File(result.trace_ref, "r") as handle:
+    with h5py.File(source, "r") as handle:
         start = int(handle.attrs.get("window_start", 0))
         count = int(handle.attrs.get("window_samples", handle["cp"].shape[1] - start))
         if not task.full_trace:

@@ -59,6 +59,7 @@ from protocol.messages import (
     RigDescription,
     Status,
     StatusRequest,
+    TraceRequest,
     Welcome,
 )
 from protocol.rig import RigConfig
@@ -83,6 +84,7 @@ from rt_loop.daemon.server import Lease, LoopServer
 from rt_loop.daemon.spool import Spool
 from rt_loop.daemon.states import LoopState
 from rt_loop.daemon.timing import Histogram, timing_stats
+from rt_loop.daemon.trace_files import TraceFiles
 
 log = structlog.get_logger("rt_loop")
 
@@ -192,6 +194,7 @@ class Companion:
             "forget": self._on_forget,
             "heartbeat": self._on_heartbeat,
             "bye": self._on_bye,
+            "trace": self._on_trace,
         }
 
     # ------------------------------------------------------------------ the socket
@@ -899,6 +902,21 @@ class Companion:
             return
         if isinstance(reply, ResultMessage):
             self._eval_of[result_id] = reply.eval_id
+
+    _traces: TraceFiles | None = None
+
+    def _on_trace(self, identity: bytes, request: TraceRequest) -> None:
+        """A chunk of a recorded trace, at most our message size; no lease needed (it changes nothing)."""
+        if self.server is not None:
+            self.server.touch(identity)
+        if self._traces is None:
+            self._traces = TraceFiles(self.config.trace_dir)
+        size = min(request.max_bytes, self.config.max_message_bytes)
+        try:
+            reply: BaseModel = self._traces.chunk(request.result_id, request.offset, size, request.id)
+        except ProtocolError as exc:
+            reply = Rejected(id=request.id, code=exc.code, message=exc.message)
+        self._send(identity, reply)
 
     # ------------------------------------------------------------------ running
 

@@ -29,6 +29,7 @@ REPLY_TYPES: dict[str, frozenset[str]] = {
     "heartbeat": frozenset({"heartbeat", "rejected", "error"}),
     "reset": frozenset({"ok", "rejected", "error"}),
     "bye": frozenset({"ok", "rejected", "error"}),
+    "trace": frozenset({"trace_chunk", "rejected", "error"}),
 }
 """The reply types each request can get ("Requests": exactly one of them, with its id)."""
 

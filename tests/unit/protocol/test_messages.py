@@ -40,6 +40,8 @@ from protocol.messages import (
     RigDescription,
     Status,
     StatusRequest,
+    TraceChunk,
+    TraceRequest,
     Welcome,
     replay_ticks,
 )
@@ -93,6 +95,7 @@ REQUESTS = [
     HeartbeatRequest(id=8, session="s"),
     Reset(id=9),
     Bye(id=10),
+    TraceRequest(id=13, result_id="r1", offset=1024, max_bytes=4096),
 ]
 
 REPLIES = [
@@ -148,6 +151,7 @@ REPLIES = [
     HeartbeatReply(state="IDLE", unacked=2),
     Ok(id=6, aborted=["e1"]),
     Ok(id=7, forgotten=["e0"]),
+    TraceChunk(id=13, result_id="r1", offset=1024, data=b"\x89HDF", total_bytes=1028, crc32=123),
 ]
 
 
