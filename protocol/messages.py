@@ -319,6 +319,13 @@ class Status(_Message):
     window_timing: TimingStats | None = Field(
         default=None, description="the ticks of every window since start"
     )
+    last_window_timing: TimingStats | None = Field(
+        default=None, description="the timing of the last finished window (its result's timing)"
+    )
+    last_window_eval_id: str | None = Field(default=None, description="whose window that was")
+    baseline_age_s: float | None = Field(
+        default=None, description="seconds since the current baseline's result was made; nil without one"
+    )
     chore_max_us: float = Field(
         default=0.0, description="longest between-evaluation chore (result, spool, trace)"
     )

@@ -23,6 +23,27 @@ def timing_line(timing: TimingStats | None) -> str:
     )
 
 
+def baseline_text(status: Status) -> str:
+    """The current baseline's result id and its age, or "" without one."""
+    if status.baseline_id is None:
+        return ""
+    if status.baseline_age_s is None:
+        return status.baseline_id
+    return f"{status.baseline_id}, {_age(status.baseline_age_s)} old"
+
+
+def _age(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
+
+
+def _whose(status: Status) -> str:
+    return f" ({status.last_window_eval_id})" if status.last_window_eval_id else ""
+
+
 def status_lines(status: Status, endpoint: str) -> list[str]:
     """Everything ``lgpc rig status`` says about a loop."""
     lines = [
@@ -33,10 +54,11 @@ def status_lines(status: Status, endpoint: str) -> list[str]:
         f"lease: {status.lease_holder or 'free'}",
         f"running: {status.running or '-'}; queued: {', '.join(status.queued) or '-'}; "
         f"unacknowledged results: {len(status.unacked)}",
-        f"baseline: {status.baseline_id or 'none (a law needs one: `lgpc rig run --baseline`)'}",
+        f"baseline: {baseline_text(status) or 'none (a law needs one: `lgpc rig run --baseline`)'}",
     ]
     if status.fault_reason or status.state == "FAULT":
         lines.append(f"FAULT: {status.fault_reason or 'no reason given'}; fix it, then `lgpc rig reset`")
+    lines.append(f"last window{_whose(status)}: {timing_line(status.last_window_timing)}")
     lines.append(f"window ticks since start: {timing_line(status.window_timing)}")
     lines.append(f"all ticks since start: {timing_line(status.run_timing)}")
     return lines
@@ -57,8 +79,9 @@ def status_table(status: Status, endpoint: str) -> Any:
     table.add_row("running", status.running or "-")
     table.add_row("queued", ", ".join(status.queued) or "-")
     table.add_row("unacknowledged", str(len(status.unacked)))
-    table.add_row("baseline", status.baseline_id or "none")
+    table.add_row("baseline", baseline_text(status) or "none")
     table.add_row("uptime", f"{status.uptime_s:.0f} s, {status.ticks} ticks")
+    table.add_row(f"last window{_whose(status)}", timing_line(status.last_window_timing))
     table.add_row("window timing", timing_line(status.window_timing))
     table.add_row("all ticks", timing_line(status.run_timing))
     return table

@@ -62,6 +62,7 @@ from protocol.messages import (
     TraceRequest,
     Welcome,
 )
+from protocol.results import EvaluationResult, TimingStats
 from protocol.rig import RigConfig
 from protocol.version import SOFTWARE_VERSION
 from rt_loop.daemon.collector import JobSamples, SampleCollector
@@ -540,6 +541,9 @@ class Companion:
                 late,
                 self.realtime.granted,
             ),
+            last_window_timing=self._last_window[1] if self._last_window is not None else None,
+            last_window_eval_id=self._last_window[0] if self._last_window is not None else None,
+            baseline_age_s=self._baseline_age_s(),
             window_timing=timing_stats(
                 self.clock,
                 self.all_windows_lateness.count,
@@ -797,6 +801,7 @@ class Companion:
         payload = codec.encode(message)
         self._eval_of[result_id] = job.eval_id
         self._store(result_id, job.eval_id, payload)
+        self._note_window(result_id, job.eval_id, result)
         if job.kind == "baseline":
             self._last_baseline_reasons = list(result.invalid_reasons)
             if result.valid:
@@ -904,6 +909,21 @@ class Companion:
             self._eval_of[result_id] = reply.eval_id
 
     _traces: TraceFiles | None = None
+    _last_window: tuple[str, TimingStats] | None = None
+    _result_made_ns: dict[str, int] | None = None
+
+    def _note_window(self, result_id: str, eval_id: str, result: EvaluationResult) -> None:
+        """Remember the last window's timing and when each valid baseline's result was made (``status``)."""
+        self._last_window = (eval_id, result.timing)
+        if result.kind == "baseline" and result.valid:
+            self._result_made_ns = {result_id: time.monotonic_ns()}
+
+    def _baseline_age_s(self) -> float | None:
+        """Seconds since the current baseline's result was made here; None without one."""
+        made = self._result_made_ns or {}
+        if self.baseline is None or self.baseline.result_id not in made:
+            return None
+        return (time.monotonic_ns() - made[self.baseline.result_id]) / 1e9
 
     def _on_trace(self, identity: bytes, request: TraceRequest) -> None:
         """A chunk of a recorded trace, at most our message size; no lease needed (it changes nothing)."""

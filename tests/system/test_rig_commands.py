@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import tomllib
 from collections.abc import Iterator
 from pathlib import Path
@@ -267,6 +268,8 @@ def test___paced_loop___run_and_status(tmp_path: Path, capsys: pytest.CaptureFix
         status, out, _ = lgpc(capsys, "rig", "status", "--loop", paced.endpoint)
         assert status == 0 and "software clock" in out
         assert "window ticks since start: 1600 ticks" in out  # 0.5 s baseline + 0.3 s law
+        assert re.search(r"baseline: \w+, \d+ s old", out), out
+        assert re.search(r"last window \(eval-\w+\): 600 ticks \(software clock\)", out), out
         commands = tmp_path / "c.csv"
         commands.write_text("1\n1\n0\n0\n")
         status, out, err = lgpc(

@@ -149,3 +149,28 @@ def test___law_file_and_pick___errors_name_what_to_change(tmp_path: Path) -> Non
     bad.write_text(json.dumps({"instructions": [[0, 0, 99, 1]], "inputs": ["h7"]}))
     with pytest.raises(ConfigError, match="not a valid law"):
         law_from_argument(str(bad))
+
+
+def test___status_lines___show_the_baseline_age_and_the_last_window() -> None:
+    from learner.rig.view import status_lines, status_table
+    from protocol.messages import Status
+    from protocol.results import TimingStats
+
+    timing = TimingStats(clock="software", ticks=600, lateness_p999_us=42.0, missed_deadlines=3)
+    status = Status(
+        state="IDLE",
+        baseline_id="b1",
+        baseline_age_s=754.0,
+        last_window_timing=timing,
+        last_window_eval_id="e7",
+    )
+    lines = status_lines(status, "tcp://x:1")
+    assert "baseline: b1, 13 min old" in lines
+    assert any(
+        line.startswith("last window (e7): 600 ticks (software clock)") and "missed 3" in line
+        for line in lines
+    )
+    empty = status_lines(Status(state="IDLE"), "tcp://x:1")
+    assert "last window: no ticks yet" in empty and any(line.startswith("baseline: none") for line in empty)
+    rows = status_table(status, "tcp://x:1").columns[1]._cells
+    assert "b1, 13 min old" in rows and any("600 ticks" in cell for cell in rows)
