@@ -216,7 +216,11 @@ def test___lease_lapse___finishes_the_running_job_keeps_its_result_drops_the_que
         assert isinstance(welcome, Welcome) and len(welcome.unacked) == 2 and welcome.queued == []
         second.send(codec.encode(HeartbeatRequest(id="keep")))
         resent = _replies(daemon, second, want=3)
-        assert sorted(r.eval_id for r in resent if isinstance(r, ResultMessage)) == ["b", "e1"]
+        for _ in range(10):  # a periodic re-send of a result may come before the heartbeat's reply
+            if any(isinstance(r, HeartbeatReply) and r.id == "keep" for r in resent):
+                break
+            resent += _replies(daemon, second)
+        assert {r.eval_id for r in resent if isinstance(r, ResultMessage)} == {"b", "e1"}
         assert any(isinstance(r, HeartbeatReply) and r.id == "keep" for r in resent)
     finally:
         daemon.shutdown()
