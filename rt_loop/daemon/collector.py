@@ -45,6 +45,10 @@ class JobSamples:
     m_sum: float = 0.0
     v3_sum: float = 0.0
     lost: int = 0
+    open_rows: int = 0
+    """Window samples with any valve line ON."""
+    aux_open_sum_v: NDArray[np.float64] | None = None
+    """Per auxiliary channel, the sum of its volts over those samples (None before the first)."""
 
     def unforced_cp(self) -> NDArray[np.float32] | None:
         """The baseline's first window rows of Cp (N x 16), or None."""
@@ -125,11 +129,27 @@ class SampleCollector:
         samples.m_sum += float(diag[:, 0].sum())
         samples.v3_sum += float(diag[:, 1].sum())
         samples.window_rows += int(window.sum())
+        self._take_open(samples, floats[window], chunk.lines[rows][window])
         if samples.unforced is not None and samples.unforced_n < samples.unforced.shape[0]:
             cp = floats[window, :N_SENSORS]
             take = min(cp.shape[0], samples.unforced.shape[0] - samples.unforced_n)
             samples.unforced[samples.unforced_n : samples.unforced_n + take] = cp[:take]
             samples.unforced_n += take
+
+    def _take_open(self, samples: JobSamples, floats: NDArray[np.float32], lines: NDArray[np.uint8]) -> None:
+        """Add the auxiliary volts of the window samples with any valve ON (the reservoir while blowing)."""
+        if not self.n_aux:
+            return
+        is_open = lines.any(axis=1)
+        count = int(is_open.sum())
+        if not count:
+            return
+        start = N_SENSORS + self.aux_offset
+        sums = floats[is_open, start : start + self.n_aux].sum(axis=0, dtype=np.float64)
+        if samples.aux_open_sum_v is None:
+            samples.aux_open_sum_v = np.zeros(self.n_aux, dtype=np.float64)
+        samples.aux_open_sum_v += sums
+        samples.open_rows += count
 
 
 __all__ = ["JobSamples", "SampleCollector"]

@@ -80,6 +80,7 @@ from rt_loop.daemon.link import Link, LinkClosedError, link_pair
 from rt_loop.daemon.outcome import BaselineRef, ResultContext, WindowReport, build_result, report_from_frame
 from rt_loop.daemon.realtime import RealtimeReport
 from rt_loop.daemon.recorder import write_trace
+from rt_loop.daemon.reservoir import open_reservoir_pressure
 from rt_loop.daemon.ring import H_DAQ_ERRORS, H_LATE_SAMPLES, H_LONGEST_OP_NS, H_MISSED, H_TICKS, SampleRing
 from rt_loop.daemon.server import Lease, LoopServer
 from rt_loop.daemon.spool import Spool
@@ -793,6 +794,7 @@ class Companion:
             unforced_cp=samples.unforced_cp(),
         )
         diagnostics = self._diagnostics(result.j, samples)
+        diagnostics = {**diagnostics, **open_reservoir_pressure(self.rig, samples)}
         if diagnostics:
             result = result.model_copy(update={"diagnostics": diagnostics})
         message = ResultMessage(
