@@ -1,4 +1,4 @@
-"""``lgpc rig``: operate a loop over the protocol: status, watch, reset, abort, run, replay, zero, check.
+"""``lgpc rig``: operate a loop over the protocol: its state, jobs, laws, replays, zeros, taps, traces.
 
 Each subcommand is one small function on a ``learner.rig.session`` session; refusals
 (unreachable, lease held, FAULT, a rejected request) are one line and exit status 2.
@@ -12,7 +12,7 @@ from typing import Any
 
 from learner.errors import ConfigError
 
-SUBCOMMANDS = ("status", "watch", "reset", "abort", "run", "replay", "zero", "check")
+SUBCOMMANDS = ("status", "watch", "reset", "abort", "run", "replay", "zero", "check", "trace")
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -31,10 +31,11 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "replay": "evaluate a command sequence (CSV or NPY, N x 4 or N x 1 of 0/1)",
         "zero": "measure the wind-off zeros; print them or write them into the rig file",
         "check": "per-tap mean, std, NaNs; flag dead, saturated or noisy taps",
+        "trace": "copy a result's HDF5 trace from the loop (chunked, CRC-checked; no lease needed)",
     }
     commands = {name: sub.add_parser(name, help=text, description=text) for name, text in helps.items()}
     for name, command in commands.items():
-        _connection_options(command, lease=name not in ("status", "watch"))
+        _connection_options(command, lease=name not in ("status", "watch", "trace"))
         command.set_defaults(command_name=f"rig {name}")
     commands["watch"].add_argument("--interval", type=float, default=1.0, metavar="S", help="refresh period")
     commands["watch"].add_argument(
@@ -58,6 +59,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     zero = commands["zero"]
     zero.add_argument("--rig", required=True, metavar="FILE", help="the rig file the loop was started with")
     zero.add_argument("--write", action="store_true", help="write the zeros into --rig (backup kept)")
+    trace = commands["trace"]
+    trace.add_argument("result_id", metavar="RESULT_ID", help="as `lgpc rig run` prints it")
+    trace.add_argument("--out", metavar="FILE", help="where to write it (default ./RESULT_ID.h5)")
     check = commands["check"]
     check.add_argument("--rig", metavar="FILE", help="the loop's rig file: flags taps at its volt range")
     check.add_argument("--dead-std", type=float, default=1e-4, metavar="CP", help="dead below this std")
@@ -97,6 +101,7 @@ def run(args: argparse.Namespace) -> int:
         "replay": _replay,
         "zero": _zero,
         "check": _check,
+        "trace": _trace,
     }
     return int(handlers[args.rig_command](args))
 
@@ -247,7 +252,22 @@ def _evaluate(args: argparse.Namespace, what: str, **job: Any) -> int:
             return 130
         for line in result_lines(message.result):
             print(line)
+        print(f"result id: {message.result_id} (`lgpc rig trace {message.result_id}` copies its trace here)")
         return 0 if message.result.valid else 1
+
+
+def _trace(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from learner.rig.session import call
+
+    out = Path(args.out) if args.out else Path(f"{args.result_id}.h5")
+    if out.exists():
+        raise ConfigError(f"--out {out} exists; remove it or give another file (never overwritten)")
+    with _session(args, lease=False) as session:
+        call(session, lambda: session.client.fetch_trace(args.result_id, out), f"trace {args.result_id}")
+    print(f"wrote {out} ({out.stat().st_size} bytes, CRC-32 checked)")
+    return 0
 
 
 def _measure_unforced(args: argparse.Namespace, session: Any) -> tuple[Any, Any]:

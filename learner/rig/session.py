@@ -27,6 +27,7 @@ DEFAULT_ENDPOINT = "tcp://127.0.0.1:5560"
 _ENDPOINT = re.compile(r"^(tcp://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):\d{1,5}|ipc://.+)$")
 
 _REFUSALS = {
+    "no_trace": "the loop has no trace of that result (recorded without a trace, or pruned)",
     "lease_held": "another client holds the loop's lease",
     "no_lease": "this session lost the loop's lease",
     "fault": "the loop is in FAULT; fix the cause, then `lgpc rig reset`",

@@ -63,7 +63,7 @@ def test___status___state_lease_and_timing_without_the_lease(
 
 
 def test___run_expression___prints_j_duty_timing_and_a_trace_that_exists(
-    loop: LoopProcess, capsys: pytest.CaptureFixture[str]
+    loop: LoopProcess, capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
     status, out, err = lgpc(capsys, "rig", "run", "H(h5/h8 - 0.622)", "--loop", loop.endpoint, *FAST)
     assert status == 0, err
@@ -73,6 +73,18 @@ def test___run_expression___prints_j_duty_timing_and_a_trace_that_exists(
     assert "timing: 1000 ticks (unpaced clock)" in out and "\nvalid\n" in out
     trace = out.split("trace: ")[1].split()[0]
     assert Path(trace).is_file()
+    result_id = out.split("result id: ")[1].split()[0]
+    copy = tmp_path / "copy.h5"
+    fetched, out, err = lgpc(capsys, "rig", "trace", result_id, "--out", str(copy), "--loop", loop.endpoint)
+    assert fetched == 0 and f"wrote {copy}" in out, err
+    assert copy.read_bytes() == Path(trace).read_bytes()
+    again, _, err = lgpc(capsys, "rig", "trace", result_id, "--out", str(copy), "--loop", loop.endpoint)
+    assert again == 2 and "exists" in err, "never overwritten"
+    missing, _, err = lgpc(
+        capsys, "rig", "trace", "nope", "--out", str(tmp_path / "n.h5"), "--loop", loop.endpoint
+    )
+    assert missing == 2 and "no_trace" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "n.h5").exists() and not (tmp_path / "n.h5.part").exists()
     again, out, _ = lgpc(capsys, "rig", "status", "--loop", loop.endpoint)
     assert again == 0 and "lease: free" in out, "the session gave the lease back"
 
