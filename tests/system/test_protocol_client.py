@@ -371,3 +371,21 @@ def test___300_random_malformed_messages___each_gets_a_coded_error_and_the_loop_
         assert reply["code"] in codes, (message, reply)
         assert reply["message"]
     assert client.request("status")["type"] == "status"
+
+
+def test___trace___chunks_reassemble_the_file_and_unknown_results_are_no_trace(
+    loop: LoopProcess, client: ProtocolClient
+) -> None:
+    _baseline(client, "pc-base-trace")
+    accepted = client.evaluate("pc-traced", law=PERIODIC, record_trace=True)
+    assert accepted["type"] == "accepted", accepted
+    message = client.result("pc-traced")
+    trace_ref = message["result"]["trace_ref"]
+    data = client.fetch_trace(message["result_id"], max_bytes=20_000)
+    assert client.ack(message["result_id"])["type"] == "ok"
+    with open(trace_ref, "rb") as original:
+        assert data == original.read() and len(data) > 20_000
+    refused = client.request("trace", result_id="pc-no-such-result")
+    assert refused["type"] == "rejected" and refused["code"] == "no_trace", refused
+    with ProtocolClient(loop.endpoint, timeout_s=10.0) as other:  # no lease needed
+        assert other.fetch_trace(message["result_id"]) == data
