@@ -163,13 +163,14 @@ class ProtocolClient:
 
     def fetch_trace(self, result_id: str, max_bytes: int = 1 << 16) -> bytes:
         """A result's HDF5 trace, chunk by chunk from offset 0, checked against the announced CRC-32."""
-        data, first = b"", None
+        data: bytes = b""
+        first: Message | None = None
         while True:
             chunk = self.request("trace", result_id=result_id, offset=len(data), max_bytes=max_bytes)
             assert chunk["type"] == "trace_chunk", chunk
             first = first or chunk
             assert (chunk["total_bytes"], chunk["crc32"]) == (first["total_bytes"], first["crc32"])
-            data += chunk["data"]
+            data += bytes(chunk["data"])
             if len(data) >= chunk["total_bytes"] or not chunk["data"]:
                 break
         assert len(data) == first["total_bytes"] and zlib.crc32(data) == first["crc32"]
