@@ -110,7 +110,19 @@ def test___allow_list___only_listed_client_keys_get_answers(
             status = main(["rig", "status", *server, "--timeout", "0.5", *wrong])
             err = capsys.readouterr().err
             assert status == 2 and f"no answer from {loop.endpoint} within 0.5 s" in err
-        assert main(["rig", "status", *server, "--client-key", str(keys / "learner.key_secret")]) == 0
+        config = tmp_path / "c.toml"
+        config.write_text(TINY)
+        argv = ["learn", *server, "--client-key", str(keys / "learner.key_secret"), "--preset", "SIMFF"]
+        argv += [
+            "--config",
+            str(config),
+            "--store",
+            str(tmp_path / "s.sqlite"),
+            "--no-progress",
+            "--no-render",
+        ]
+        assert main(argv) == 0, capsys.readouterr().err  # its heartbeat socket uses the same key pair
+        assert "reached 1 generations" in capsys.readouterr().out
 
 
 def test___allow_list_without_keys___loop_refuses_to_start(tmp_path: Path) -> None:
