@@ -46,6 +46,24 @@ def test___curve_key___allows_a_non_loopback_bind(tmp_path: Path) -> None:
     assert config.endpoint.startswith("tcp://0.0.0.0")
 
 
+def test___allow_list___needs_the_loop_key_and_at_least_one_client_key(tmp_path: Path) -> None:
+    secret = tmp_path / "server.key_secret"
+    clients = tmp_path / "clients"
+    clients.mkdir()
+    with pytest.raises(ValidationError, match=r"holds no NAME\.key certificate"):
+        LoopConfig(curve_secret_key_file=secret, curve_allowed_clients_dir=clients)
+    (clients / "learner.key_secret").write_text("a secret file is not an allowed client\n")
+    with pytest.raises(ValidationError, match=r"holds no NAME\.key certificate"):
+        LoopConfig(curve_secret_key_file=secret, curve_allowed_clients_dir=clients)
+    (clients / "learner.key").write_text("public\n")
+    config = LoopConfig(curve_secret_key_file=secret, curve_allowed_clients_dir=clients)
+    assert config.curve_allowed_clients_dir == clients
+    with pytest.raises(ValidationError, match="needs curve_secret_key_file"):
+        LoopConfig(curve_allowed_clients_dir=clients)
+    with pytest.raises(ValidationError, match="is not a directory"):
+        LoopConfig(curve_secret_key_file=secret, curve_allowed_clients_dir=tmp_path / "missing")
+
+
 @pytest.mark.parametrize(
     ("endpoint", "loopback"),
     [
