@@ -54,8 +54,10 @@ from protocol.messages import (
     RigDescription,
     Status,
     StatusRequest,
+    TraceRequest,
     Welcome,
 )
+from protocol.results import EvaluationResult, TimingStats
 from protocol.rig import RigConfig
 from protocol.version import SOFTWARE_VERSION
 from rt_loop.daemon.collector import JobSamples, SampleCollector
@@ -73,6 +75,7 @@ from rt_loop.daemon.link import Link, LinkClosedError
 from rt_loop.daemon.outcome import BaselineRef, ResultContext, WindowReport, build_result, report_from_frame
 from rt_loop.daemon.realtime import RealtimeReport
 from rt_loop.daemon.recorder import write_trace
+from rt_loop.daemon.reservoir import open_reservoir_pressure
 from rt_loop.daemon.ring import (
     H_DAQ_ERRORS,
     H_LATE_SAMPLES,
@@ -86,6 +89,7 @@ from rt_loop.daemon.server import Lease, LoopServer
 from rt_loop.daemon.spool import Spool
 from rt_loop.daemon.states import LoopState
 from rt_loop.daemon.timing import Histogram, timing_stats
+from rt_loop.daemon.trace_files import TraceFiles
 
 log = structlog.get_logger("rt_loop")
 
@@ -196,6 +200,7 @@ class Companion:
             "forget": self._on_forget,
             "heartbeat": self._on_heartbeat,
             "bye": self._on_bye,
+            "trace": self._on_trace,
         }
 
     # ------------------------------------------------------------------ the socket
@@ -207,6 +212,7 @@ class Companion:
             self.config.endpoint,
             max_message_bytes=self.config.max_message_bytes,
             curve_secret_key_file=self.config.curve_secret_key_file,
+            curve_allowed_clients_dir=self.config.curve_allowed_clients_dir,
             io_thread_priority=max(1, self.config.rt_priority - 20) if rt and _has_fifo() else None,
         )
         return self.server.endpoint
@@ -540,6 +546,9 @@ class Companion:
                 late,
                 self.realtime.granted,
             ),
+            last_window_timing=self._last_window[1] if self._last_window is not None else None,
+            last_window_eval_id=self._last_window[0] if self._last_window is not None else None,
+            baseline_age_s=self._baseline_age_s(),
             window_timing=timing_stats(
                 self.clock,
                 self.all_windows_lateness.count,
@@ -797,6 +806,7 @@ class Companion:
             longest_late_run=samples.longest_late_run,
         )
         diagnostics = self._diagnostics(result.j, samples)
+        diagnostics = {**diagnostics, **open_reservoir_pressure(self.rig, samples)}
         if diagnostics:
             result = result.model_copy(update={"diagnostics": diagnostics})
         message = ResultMessage(
@@ -805,6 +815,7 @@ class Companion:
         payload = codec.encode(message)
         self._eval_of[result_id] = job.eval_id
         self._store(result_id, job.eval_id, payload)
+        self._note_window(result_id, job.eval_id, result)
         if job.kind == "baseline":
             self._last_baseline_reasons = list(result.invalid_reasons)
             if result.valid:
@@ -910,6 +921,36 @@ class Companion:
             return
         if isinstance(reply, ResultMessage):
             self._eval_of[result_id] = reply.eval_id
+
+    _traces: TraceFiles | None = None
+    _last_window: tuple[str, TimingStats] | None = None
+    _result_made_ns: dict[str, int] | None = None
+
+    def _note_window(self, result_id: str, eval_id: str, result: EvaluationResult) -> None:
+        """Remember the last window's timing and when each valid baseline's result was made (``status``)."""
+        self._last_window = (eval_id, result.timing)
+        if result.kind == "baseline" and result.valid:
+            self._result_made_ns = {result_id: time.monotonic_ns()}
+
+    def _baseline_age_s(self) -> float | None:
+        """Seconds since the current baseline's result was made here; None without one."""
+        made = self._result_made_ns or {}
+        if self.baseline is None or self.baseline.result_id not in made:
+            return None
+        return (time.monotonic_ns() - made[self.baseline.result_id]) / 1e9
+
+    def _on_trace(self, identity: bytes, request: TraceRequest) -> None:
+        """A chunk of a recorded trace, at most our message size; no lease needed (it changes nothing)."""
+        if self.server is not None:
+            self.server.touch(identity)
+        if self._traces is None:
+            self._traces = TraceFiles(self.config.trace_dir)
+        size = min(request.max_bytes, self.config.max_message_bytes)
+        try:
+            reply: BaseModel = self._traces.chunk(request.result_id, request.offset, size, request.id)
+        except ProtocolError as exc:
+            reply = Rejected(id=request.id, code=exc.code, message=exc.message)
+        self._send(identity, reply)
 
     # ------------------------------------------------------------------ running
 
