@@ -472,6 +472,12 @@ class LoopEvaluator:
             if code == "duplicate_eval_id":
                 loop.outstanding[task.index] = name
                 return True
+            if code in ("no_lease", "lease_held"):
+                # the loop restarted (or another client took it) between our hello and this request
+                if task.kind != "baseline":
+                    self._queue.appendleft(task)
+                self._lease_lost(loop)
+                return False
             if code in RETRYABLE:
                 if task.kind != "baseline":
                     self._queue.appendleft(task)

@@ -47,10 +47,12 @@ def index_of(eval_id: str) -> int | None:
 class FakeRig(threading.Thread):
     """A loop that evaluates instantly with a fixed landscape (J from ``law_j`` of law hash and index)."""
 
-    def __init__(self, spooled_rule: bool = True) -> None:
+    def __init__(self, spooled_rule: bool = True, lease_rule: bool = False) -> None:
         super().__init__(daemon=True)
         self.spooled_rule = spooled_rule
         """False: a spooled eval_id sent again is run again (only the learner's claim prevents it)."""
+        self.lease_rule = lease_rule
+        """True: after a restart, work sent before a new ``hello`` is refused ``no_lease``, as a loop does."""
         self.context: zmq.Context[Any] = zmq.Context()
         self.socket: zmq.Socket[Any] = self.context.socket(zmq.ROUTER)
         self.socket.setsockopt(zmq.LINGER, 0)
@@ -150,6 +152,9 @@ class FakeRig(threading.Thread):
 
     def _evaluate(self, request: Any) -> list[BaseModel]:
         eid = request.eval_id
+        if self.lease_rule and not self.session:
+            self.rejections.append("no_lease")
+            return [Rejected(id=request.id, code=ErrorCode.NO_LEASE, message="send hello first", eval_id=eid)]
         if self.fault_reason is not None:
             self.rejections.append("fault")
             return [Rejected(id=request.id, code=ErrorCode.FAULT, message=self.fault_reason, eval_id=eid)]

@@ -227,3 +227,16 @@ def _collect(evaluator: LoopEvaluator, n: int, timeout_s: float = 5.0) -> list[C
         done += evaluator.collect(0.1)
     assert len(done) >= n, f"only {len(done)} of {n} results within {timeout_s} s"
     return done
+
+
+def test___loop_restarted_between_two_submits___no_lease_is_a_lost_lease_not_the_end(tmp_path: Path) -> None:
+    rig = FakeRig(lease_rule=True)
+    rig.start()
+    try:
+        path = tmp_path / "c.sqlite"
+        assert _campaign(rig, path, restart_at=6) is not None
+        assert "no_lease" in rig.rejections, "the case under test: work sent to the restarted loop"
+        assert rig.spool == {}
+        assert max(rig.runs_per_index().values()) == 1
+    finally:
+        rig.stop()
