@@ -455,7 +455,7 @@ def loop_faults(folder: Path, seed: int = 2) -> Outcome:
     rng = random.Random(seed)
     faults = list(LOOP_FAULTS)
     rng.shuffle(faults)
-    points = sorted(rng.sample(range(1, len(faults) + 4), len(faults)))
+    points = list(range(1, len(faults) + 1))  # one fault per commit, all well before the campaign can end
     started = time.perf_counter()
     rig = Rig(folder)
     rig.start()
