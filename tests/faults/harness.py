@@ -82,6 +82,8 @@ class Rig:
     port: int = field(default_factory=free_port)
     process: subprocess.Popen[bytes] | None = None
     starts: int = 0
+    generations: int = 3
+    """The loop-fault run asks for more, so that every fault goes in long before its campaign ends."""
 
     @property
     def endpoint(self) -> str:
@@ -181,6 +183,8 @@ class Learner:
     endpoint: str
     process: subprocess.Popen[bytes] | None = None
     starts: int = 0
+    generations: int = 3
+    """The loop-fault run asks for more, so that every fault goes in long before its campaign ends."""
 
     @property
     def log_path(self) -> Path:
@@ -188,7 +192,7 @@ class Learner:
 
     def start(self) -> None:
         config = self.folder / "campaign.toml"
-        config.write_text(CONFIG)
+        config.write_text(CONFIG.replace("generations = 3", f"generations = {self.generations}"))
         command = _python(
             "-m", "learner.cli", "--log-json", "learn", "--loop", self.endpoint, "--preset", "SIMFF",
             "--config", str(config), "--store", str(self.store), "--seed", str(CAMPAIGN_SEED),
@@ -459,7 +463,7 @@ def loop_faults(folder: Path, seed: int = 2) -> Outcome:
     started = time.perf_counter()
     rig = Rig(folder)
     rig.start()
-    learner = Learner(folder, folder / "campaign.sqlite", rig.endpoint)
+    learner = Learner(folder, folder / "campaign.sqlite", rig.endpoint, generations=6)
     outcome = Outcome(learner.store)
     try:
         learner.start()
