@@ -156,7 +156,7 @@ class Rig:
         os.kill(pid, signum)
         started = time.monotonic()
         while self.alive() and time.monotonic() - started < 30.0:
-            if signum == signal.SIGTERM and _running(pid) and time.monotonic() - started > 2.0:
+            if signum == signal.SIGTERM and _running(pid) and time.monotonic() - started > 0.3:
                 return  # the companion ignores SIGTERM (the loop stops it in order): nothing to see
             time.sleep(0.02)
 
