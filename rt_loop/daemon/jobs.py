@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 from protocol.errors import ErrorCode
 from protocol.inputs import InputKind, parse_input
 from protocol.messages import Baseline, Evaluate, RequestId, replay_ticks
+from protocol.timeline import seconds_to_ticks
 from rt_loop.daemon.config import LoopConfig
 from rt_loop.law.compile import OFF_LAW, CompiledLaw, compile_law
 from rt_loop.law.replay import REPLAY_LAW, commands_from_bytes
@@ -67,10 +68,6 @@ class Job:
         return self.kind != "baseline"
 
 
-def _ticks(seconds: float, rate_hz: int) -> int:
-    return round(seconds * rate_hz)
-
-
 def _window(value: float | None, default: float, config: LoopConfig, rate_hz: int, what: str) -> int:
     seconds = default if value is None else value
     if seconds > config.max_window_s:
@@ -78,7 +75,7 @@ def _window(value: float | None, default: float, config: LoopConfig, rate_hz: in
             ErrorCode.OUT_OF_RANGE,
             f"{what} window_s = {seconds} exceeds the loop's max_window_s = {config.max_window_s}",
         )
-    ticks = _ticks(seconds, rate_hz)
+    ticks = seconds_to_ticks(seconds, rate_hz)
     if ticks < 1:
         raise JobRejectedError(
             ErrorCode.OUT_OF_RANGE, f"{what} window_s = {seconds} is shorter than one sample"
@@ -93,7 +90,7 @@ def _settle(value: float | None, config: LoopConfig, rate_hz: int) -> int:
             ErrorCode.OUT_OF_RANGE,
             f"settle_s = {seconds} exceeds the loop's max_window_s = {config.max_window_s}",
         )
-    return _ticks(seconds, rate_hz)
+    return seconds_to_ticks(seconds, rate_hz)
 
 
 def check_inputs(compiled: CompiledLaw, feedback_sensors: list[int]) -> None:
@@ -160,15 +157,15 @@ def baseline_job(request: Baseline, config: LoopConfig, rate_hz: int) -> Job:
     """A valves-OFF job from a validated ``baseline`` request (window at least ``min_baseline_window_s``)."""
     default = max(config.window_s, config.min_baseline_window_s)
     window = _window(request.window_s, default, config, rate_hz, "baseline")
-    if window < _ticks(config.min_baseline_window_s, rate_hz):
+    if window < seconds_to_ticks(config.min_baseline_window_s, rate_hz):
         raise JobRejectedError(
             ErrorCode.OUT_OF_RANGE,
             f"baseline window_s = {request.window_s} is below the loop's min_baseline_window_s = "
             f"{config.min_baseline_window_s} (the architecture asks T_baseline >= 10 s on the rig)",
         )
-    unforced = window if request.trace_s is None else _ticks(request.trace_s, rate_hz)
+    unforced = window if request.trace_s is None else seconds_to_ticks(request.trace_s, rate_hz)
     if request.trace_s is None:
-        unforced = min(window, _ticks(DEFAULT_UNFORCED_S, rate_hz))
+        unforced = min(window, seconds_to_ticks(DEFAULT_UNFORCED_S, rate_hz))
     if unforced > window:
         raise JobRejectedError(
             ErrorCode.OUT_OF_RANGE, f"trace_s = {request.trace_s} exceeds the baseline window"

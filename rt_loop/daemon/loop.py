@@ -35,6 +35,7 @@ from protocol import codec
 from protocol.constants import GUARD_MIN_TICKS, N_SENSORS
 from protocol.errors import ErrorCode
 from protocol.rig import RigConfig
+from protocol.timeline import seconds_to_ticks
 from rt_loop.daemon.config import LoopConfig
 from rt_loop.daemon.frames import ToCompanion, ToLoop
 from rt_loop.daemon.jobs import Job, job_from_frame
@@ -720,7 +721,7 @@ class LoopDaemon:
         """
         self.current = self.queue.popleft()
         self.phase = "rest"
-        rest_ticks = round(self.config.effective_rest_s * self.rate_hz)
+        rest_ticks = seconds_to_ticks(self.config.effective_rest_s, self.rate_hz)
         already = self.k - self.valves_off_k
         if self.clock == "unpaced":
             self.phase_left = max(GUARD_MIN_TICKS, rest_ticks) - already
