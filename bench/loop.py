@@ -2,7 +2,10 @@
 
 Run: python bench/loop.py --seconds S
 
-1. floor: an empty sleep-then-spin loop of S seconds on the loop's CPU (SCHED_FIFO if granted);
+1. floor: an empty sleep-then-spin loop of S seconds on the loop's CPU (SCHED_FIFO if granted),
+   timing one small Python operation (unpacking an ``enqueue`` frame) after every 200th wake:
+   what this machine charges for the rare work the tick thread does once per evaluation
+   (``floor_reference_op_*``; ``tick_thread_longest_op_over_floor_reference_max_ratio``);
 2. loop: ``python -m rt_loop loop --daq sim`` paced at 2 kHz for S seconds, evaluating the
    30-instruction law (a) back to back (queue kept two deep), each ``evaluate`` timed to its
    ``accepted`` and followed by a ``heartbeat`` round trip (the same path with next to no
@@ -33,11 +36,16 @@ from bench._laws import law_a
 from learner.client import LoopClient
 from protocol import codec
 from protocol.messages import Evaluate
+from rt_loop.daemon.config import LoopConfig
+from rt_loop.daemon.jobs import evaluate_job
+from rt_loop.daemon.queued import pack_enqueue, unpack_enqueue
 from rt_loop.daemon.realtime import apply_realtime, default_cpu, drop_realtime
 from rt_loop.daemon.timing import run_floor, sleep_until, wait_until
 from rt_loop.law.compile import compile_law
 
 PERIOD_NS = 500_000
+REFERENCE_EVERY = 200
+"""The floor times unpacking an ``enqueue`` frame of law (a) after every 200th wake (0.1 s)."""
 MARGIN_NS = 100_000
 LOAD = "import os, sys\nos.sched_setaffinity(0, {int(sys.argv[1])})\nwhile True:\n    pass\n"
 STATUS_POLLER = """
@@ -77,7 +85,10 @@ def floor(seconds: float, cpu: int | None) -> dict[str, float]:
     report = apply_realtime(enabled=True, priority=80, cpu=cpu, mlock=False, timer_slack_ns=1)
     granted = report.granted
     try:
-        stats = run_floor(seconds, PERIOD_NS, MARGIN_NS)
+        body = pack_enqueue(
+            0, evaluate_job(Evaluate(id=0, eval_id="reference", law=law_a()), LoopConfig(), 2000)
+        )
+        stats = run_floor(seconds, PERIOD_NS, MARGIN_NS, lambda: unpack_enqueue(body), REFERENCE_EVERY)
         handling_in_process()
         tick_path()
     finally:
@@ -91,7 +102,13 @@ def floor(seconds: float, cpu: int | None) -> dict[str, float]:
     _figure("floor_lateness_p999_us", lateness.quantile_us(0.999))
     _figure("floor_lateness_max_us", lateness.max_us)
     _figure("floor_missed_per_1e6_ticks", stats.missed * 1e6 / max(stats.ticks, 1))
+    reference = stats.reference_op
+    _figure("floor_reference_op_count", reference.count)
+    _figure("floor_reference_op_p50_us", reference.quantile_us(0.5))
+    _figure("floor_reference_op_p99_us", reference.quantile_us(0.99))
+    _figure("floor_reference_op_max_us", reference.max_us)
     return {
+        "floor_reference_op_max_us": reference.max_us,
         "floor_missed_per_1e6_ticks": stats.missed * 1e6 / max(stats.ticks, 1),
         "floor_lateness_max_us": lateness.max_us,
         "floor_lateness_p999_us": lateness.quantile_us(0.999),
@@ -321,6 +338,8 @@ def loop(
     _figure("all_ticks_missed_per_1e6_ticks", every.missed_deadlines * 1e6 / max(every.ticks, 1))
     _figure("all_ticks_compute_p99_us", every.compute_p99_us)
     _figure("tick_thread_longest_op_us", status.tick_thread_longest_op_us)
+    _figure("tick_thread_ops", status.tick_thread_ops)
+    _figure("tick_thread_ops_over_100us", status.tick_thread_ops_over_100us)
     _figure("tick_thread_longest_op_cpu_us", status.tick_thread_longest_op_cpu_us)
     for kind, value in sorted(status.tick_thread_op_max_us.items()):
         _figure(f"tick_thread_op_{kind}_max_us", value)
@@ -394,6 +413,10 @@ def main() -> None:
         _figure(
             "all_ticks_over_floor_missed_ratio",
             all_missed / max(floor_figures["floor_missed_per_1e6_ticks"], 1e-9),
+        )
+        _figure(
+            "tick_thread_longest_op_over_floor_reference_max_ratio",
+            plain["tick_thread_longest_op_us"] / max(floor_figures["floor_reference_op_max_us"], 1e-9),
         )
         _figure(
             "all_ticks_over_floor_lateness_max_ratio",

@@ -338,6 +338,8 @@ class Status(_Message):
     tick_thread_longest_op_cpu_us: float = Field(
         default=0.0, description="the most CPU time (the tick thread's own) any such operation took"
     )
+    tick_thread_ops: int = Field(default=0, description="operations of the tick thread other than the tick")
+    tick_thread_ops_over_100us: int = Field(default=0, description="those that took longer than 100 us")
     messages_handled: int = 0
     handle_p99_us: float = 0.0
     handle_max_us: float = 0.0

@@ -62,17 +62,17 @@ from protocol.rig import RigConfig
 from protocol.version import SOFTWARE_VERSION
 from rt_loop.daemon.collector import JobSamples, SampleCollector
 from rt_loop.daemon.config import LoopConfig
-from rt_loop.daemon.frames import ToCompanion, ToLoop
+from rt_loop.daemon.frames import ToCompanion, ToLoop, is_window_done, unpack_window_done
 from rt_loop.daemon.jobs import (
     Job,
     JobRejectedError,
     baseline_job,
     evaluate_job,
-    job_to_frame,
     max_replay_ticks,
 )
 from rt_loop.daemon.link import Link, LinkClosedError
 from rt_loop.daemon.outcome import BaselineRef, ResultContext, WindowReport, build_result, report_from_frame
+from rt_loop.daemon.queued import pack_enqueue
 from rt_loop.daemon.realtime import RealtimeReport
 from rt_loop.daemon.recorder import write_trace
 from rt_loop.daemon.reservoir import open_reservoir_pressure
@@ -82,6 +82,8 @@ from rt_loop.daemon.ring import (
     H_LONGEST_OP_CPU_NS,
     H_LONGEST_OP_NS,
     H_MISSED,
+    H_OPS,
+    H_OPS_OVER_TARGET,
     H_TICKS,
     SampleRing,
 )
@@ -451,7 +453,7 @@ class Companion:
         job.seq = self._seq
         self.jobs[job.seq] = job
         self.collector.watch(job)
-        self.to_loop.send(ToLoop.ENQUEUE.value, seq=job.seq, job=job_to_frame(job))
+        self.to_loop.send_body(pack_enqueue(job.seq, job))
         mirror = MirrorJob(job.seq, job.eval_id, job.kind)
         self._sent_jobs.append(mirror)
         self.queue.append(mirror)
@@ -562,6 +564,8 @@ class Companion:
             tick_thread_longest_op_us=int(header[H_LONGEST_OP_NS]) / 1000,
             tick_thread_op_max_us=dict(self.op_max_us),
             tick_thread_longest_op_cpu_us=int(header[H_LONGEST_OP_CPU_NS]) / 1000,
+            tick_thread_ops=int(header[H_OPS]),
+            tick_thread_ops_over_100us=int(header[H_OPS_OVER_TARGET]),
             messages_handled=self.handle_ns.count,
             handle_p99_us=self.handle_ns.quantile_us(0.99),
             handle_max_us=self.handle_ns.max_us,
@@ -665,13 +669,16 @@ class Companion:
 
     # ------------------------------------------------------------------ the tick thread's frames
 
-    def on_frame(self, frame: dict[str, Any]) -> None:
-        """Apply one frame from the tick thread (``frames.ToCompanion``)."""
+    def on_frame(self, frame: dict[str, Any] | bytes) -> None:
+        """Apply one frame from the tick thread (``frames.ToCompanion``; ``window_done`` is binary)."""
+        if isinstance(frame, bytes):
+            if not is_window_done(frame):
+                log.error("link_frame_unknown", detail=f"a {len(frame)}-byte binary frame, tag {frame[0]}")
+                return
+            frame = unpack_window_done(frame)
         kind = frame["kind"]
         if kind == ToCompanion.STATE:
             self._mirror(frame)
-        elif kind == ToCompanion.TRANSITION:
-            log.info("transition", **{k: v for k, v in frame.items() if k != "kind"})
         elif kind == ToCompanion.WINDOW_DONE:
             self._finishing.append(report_from_frame(frame))
         elif kind == ToCompanion.DROPPED:
@@ -685,6 +692,8 @@ class Companion:
             )
 
     def _mirror(self, frame: dict[str, Any]) -> None:
+        for from_state, to_state, reason, tick in frame.get("transitions", ()):
+            log.info("transition", from_state=from_state, to_state=to_state, reason=reason, tick=tick)
         previous = self.state
         self.state = LoopState(frame["state"])
         self.phase = frame["phase"]
@@ -711,14 +720,14 @@ class Companion:
             self._retry_store_ns = 0
 
     def _dropped(self, frame: dict[str, Any]) -> None:
-        self.jobs.pop(frame["seq"], None)
+        job = self.jobs.pop(frame["seq"], None)
         self.collector.release(frame["seq"])
         holder = self._holder()
         if holder is not None:
             self._send(
                 holder,
                 Rejected(
-                    id=frame["request_id"],
+                    id=None if job is None else job.request_id,
                     code=ErrorCode(frame["code"]),
                     message=frame["message"],
                     eval_id=frame["eval_id"],
@@ -1044,7 +1053,7 @@ class Companion:
             if isinstance(request, Evaluate):
                 job = evaluate_job(request, self.config, self.rate_hz)
                 codec.encode(Accepted(id=request.id, eval_id=job.eval_id, queue_position=0))
-                job_to_frame(job)
+                pack_enqueue(0, job)
         except (ProtocolError, JobRejectedError):
             self._warm_payload = self._builtin_warm_payload
 

@@ -9,8 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import math
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -38,7 +37,7 @@ class JobRejectedError(Exception):
 
 @dataclass
 class Job:
-    """One queued evaluation, baseline or replay, and what the loop learns while running it."""
+    """An accepted evaluation, baseline or replay, as the companion keeps it (the loop: ``QueuedJob``)."""
 
     kind: str
     eval_id: str
@@ -51,16 +50,6 @@ class Job:
     unforced_ticks: int = 0
     replay: NDArray[np.uint8] | None = None
     seq: int = 0
-    started: bool = False
-    rest_s: float = 0.0
-    started_unix: float = 0.0
-    first_sample_index: int = 0
-    late_samples_start: int = 0
-    window_missed: int = 0
-    late_samples: int = 0
-    daq_errors: int = 0
-    q_pa: float = 0.0
-    notes: list[str] = field(default_factory=list)
 
     @property
     def runs_valves(self) -> bool:
@@ -189,60 +178,11 @@ def max_replay_ticks(config: LoopConfig, rate_hz: int) -> int:
     return min(math.ceil(config.max_window_s * rate_hz), config.max_message_bytes // 4)
 
 
-def job_to_frame(job: Job) -> dict[str, Any]:
-    """A queued job as a plain map for the loop link (the packed law travels as raw bytes)."""
-    compiled = job.compiled
-    return {
-        "job_kind": job.kind,
-        "eval_id": job.eval_id,
-        "request_id": job.request_id,
-        "law_i": compiled.law_i.tobytes(),
-        "law_f": compiled.law_f.tobytes(),
-        "compiled_hash": compiled.law_hash,
-        "n_outputs": compiled.n_outputs,
-        "inputs_read": list(compiled.inputs_read),
-        "n_effective": compiled.n_effective,
-        "law_hash": job.law_hash,
-        "settle_ticks": job.settle_ticks,
-        "window_ticks": job.window_ticks,
-        "record_trace": job.record_trace,
-        "unforced_ticks": job.unforced_ticks,
-        "replay": None if job.replay is None else job.replay.tobytes(),
-    }
-
-
-def job_from_frame(frame: dict[str, Any]) -> Job:
-    """The Job that ``job_to_frame`` packed (arrays copied out of the frame's bytes)."""
-    compiled = CompiledLaw(
-        law_i=np.frombuffer(frame["law_i"], dtype=np.int32).copy(),
-        law_f=np.frombuffer(frame["law_f"], dtype=np.float64).copy(),
-        law_hash=frame["compiled_hash"],
-        n_outputs=frame["n_outputs"],
-        inputs_read=tuple(frame["inputs_read"]),
-        n_effective=frame["n_effective"],
-    )
-    replay = frame["replay"]
-    return Job(
-        frame["job_kind"],
-        frame["eval_id"],
-        frame["request_id"],
-        compiled,
-        frame["law_hash"],
-        frame["settle_ticks"],
-        frame["window_ticks"],
-        frame["record_trace"],
-        unforced_ticks=frame["unforced_ticks"],
-        replay=None if replay is None else commands_from_bytes(replay),
-    )
-
-
 __all__ = [
     "Job",
     "JobRejectedError",
     "baseline_job",
     "check_inputs",
     "evaluate_job",
-    "job_from_frame",
-    "job_to_frame",
     "max_replay_ticks",
 ]

@@ -1,6 +1,8 @@
-"""The pipe pair between the loop and its companion process: length-prefixed msgpack frames.
+"""The pipe pair between the loop and its companion process: length-prefixed frames.
 
-A frame is a 4-byte little-endian length and a msgpack map with a ``kind``. Writes never
+A frame is a 4-byte little-endian length and a body: a msgpack map with a ``kind``, or a
+fixed binary layout whose first byte (below 0x80, where no msgpack map starts) is its tag
+(``frames``, ``queued``); ``receive`` returns the map decoded and a binary body as bytes. Writes never
 block: what the pipe cannot take now waits in a backlog that every later call flushes first,
 so frames arrive whole and in order. Reads are non-blocking too and keep partial frames.
 End of file on the read side means the peer has gone.
@@ -21,6 +23,8 @@ import msgpack
 _HEADER = struct.Struct("<I")
 MAX_FRAME_BYTES = 1 << 30
 _READ_CHUNK = 1 << 16
+_MSGPACK_MAP_MIN = 0x80
+"""Every msgpack map starts at or above this byte (fixmap 0x80-0x8f, map16 0xde, map32 0xdf)."""
 
 
 class LinkClosedError(Exception):
@@ -50,6 +54,10 @@ class Link:
         """Queue one frame and write as much as the pipe takes now (never blocks)."""
         fields["kind"] = kind
         body: bytes = msgpack.packb(fields, use_bin_type=True)
+        self.send_body(body)
+
+    def send_body(self, body: bytes) -> None:
+        """Queue one frame body already encoded (a binary frame) and write what the pipe takes now."""
         self._backlog.append(memoryview(_HEADER.pack(len(body)) + body))
         self.sent += 1
         self.flush()
@@ -117,17 +125,23 @@ class Link:
         select.select([self.read_fd], [], [], timeout_ms / 1000)
         return self.readable()
 
-    def receive(self) -> dict[str, Any] | None:
-        """The next whole frame, or None; raises LinkClosedError once the peer is gone and drained."""
+    def receive(self) -> dict[str, Any] | bytes | None:
+        """The next whole frame (a map, or a binary body as bytes), or None.
+
+        Raises LinkClosedError once the peer is gone and drained.
+        """
         if not self.readable():
             if self.peer_gone:
                 raise LinkClosedError("the peer closed the link")
             return None
         size = self._frame_ready()
         start = _HEADER.size
-        frame: dict[str, Any] = msgpack.unpackb(bytes(self._inbuf[start : start + size]), raw=False)
+        body = bytes(self._inbuf[start : start + size])
         del self._inbuf[: start + size]
         self.received += 1
+        if body and body[0] < _MSGPACK_MAP_MIN:
+            return body
+        frame: dict[str, Any] = msgpack.unpackb(body, raw=False)
         return frame
 
     def close(self) -> None:

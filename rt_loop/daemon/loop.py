@@ -22,6 +22,7 @@ import signal
 import time
 from collections import deque
 from collections.abc import Callable
+from functools import partial
 from typing import Any, Literal
 from uuid import uuid4
 
@@ -35,11 +36,11 @@ from protocol import codec
 from protocol.constants import GUARD_MIN_TICKS, N_SENSORS
 from protocol.errors import ErrorCode
 from protocol.rig import RigConfig
-from protocol.timeline import seconds_to_ticks
+from protocol.timeline import Clock, Phase, seconds_to_ticks
 from rt_loop.daemon.config import LoopConfig
-from rt_loop.daemon.frames import ToCompanion, ToLoop
-from rt_loop.daemon.jobs import Job, job_from_frame
+from rt_loop.daemon.frames import ToCompanion, ToLoop, pack_window_done
 from rt_loop.daemon.link import Link, LinkClosedError
+from rt_loop.daemon.queued import QueuedJob, is_enqueue, unpack_enqueue
 from rt_loop.daemon.realtime import (
     RealtimeReport,
     apply_realtime,
@@ -54,6 +55,8 @@ from rt_loop.daemon.ring import (
     H_LATE_SAMPLES,
     H_LONGEST_OP_CPU_NS,
     H_LONGEST_OP_NS,
+    H_OPS,
+    H_OPS_OVER_TARGET,
     PHASE_NONE,
     PHASE_SETTLE,
     PHASE_WINDOW,
@@ -77,6 +80,8 @@ _BLOCK_TICKS = 4096
 """Longest block of unpaced ticks in one numba call (frames are applied between blocks)."""
 _IDLE_WAIT_S = 0.05
 """Unpaced and idle: how long one wait for a frame from the companion lasts."""
+OP_TARGET_NS = 100_000
+"""The longest a tick-thread operation besides the tick should take (issue 10); longer ones are counted."""
 Notifier = Callable[[str], Any]
 Front = Literal["process", "thread", "manual"]
 
@@ -130,7 +135,9 @@ class LoopDaemon:
         if self.p0_index is not None and config.rest_p0_recovered is not None:
             p0_channel = next(a for a in rig.auxiliary if a.role == "reservoir_pressure")
             self._p0 = (self.p0_index, p0_channel.gain_per_v, p0_channel.offset_v, config.rest_p0_recovered)
-        self.clock = "hardware" if daq.hardware_timed else ("software" if config.paced else "unpaced")
+        self.clock = (
+            Clock.HARDWARE if daq.hardware_timed else (Clock.SOFTWARE if config.paced else Clock.UNPACED)
+        )
         self.realtime = RealtimeReport(requested=False)
         self.q_pa = rig.q.q_pa if rig.q.kind == "constant" and rig.q.q_pa is not None else 0.0
         self._pitot_volts: float | None = None
@@ -142,9 +149,12 @@ class LoopDaemon:
             )
         # state machine and jobs
         self.state = LoopState.IDLE
-        self.phase: str | None = None
-        self.queue: deque[Job] = deque()
-        self.current: Job | None = None
+        self.phase: Phase | None = None
+        self.queue: deque[QueuedJob] = deque()
+        self.current: QueuedJob | None = None
+        self._steps: deque[Callable[[], None]] = deque()
+        self._transitions: list[tuple[str, str, str, int]] = []
+        """Transitions since the last ``state`` snapshot, which carries them (the companion logs them)."""
         self.invalid_in_row = 0
         self.fault_reason: str | None = None
         self.shutting_down = False
@@ -173,7 +183,7 @@ class LoopDaemon:
         self._stop_signal: int | None = None
         self._next_housekeeping = 0
         self._collect_due = False
-        self._outgoing: deque[tuple[str, dict[str, Any]]] = deque()
+        self._outgoing: deque[tuple[str, dict[str, Any]] | bytes] = deque()
         self._watchdog_period_ns = int(min(1.0, watchdog_s / 2 if watchdog_s else 1.0) * 1e9)
         self._next_watchdog_ns = 0
         self._missed_at_last_ping = 0
@@ -217,11 +227,11 @@ class LoopDaemon:
         )
         if self.fused is not None:
             warm_up_fused(self.fused)
-            if self.clock == "software":
+            if self.clock is Clock.SOFTWARE:
                 warm_up_spin_tick(self.fused)
-            if self.clock == "unpaced":
+            if self.clock is Clock.UNPACED:
                 warm_up_run_ticks(self.fused, ring.n_extra, self._m_index, D_V3)
-        rt_wanted = self.config.realtime and self.clock != "unpaced"
+        rt_wanted = self.config.realtime and self.clock is not Clock.UNPACED
         cpu = self.config.cpu if self.config.cpu is not None else default_cpu()
         self.companion = start_companion(
             self.front, self.config, self.rig, self.ring, (self.loop_id, self.rate_hz, self.clock), cpu
@@ -257,7 +267,7 @@ class LoopDaemon:
             companion_pid=self.companion.pid,
             daq_lines=self._daq_lines(),
         )
-        if self.config.freeze_gc and self.clock != "unpaced":
+        if self.config.freeze_gc and self.clock is not Clock.UNPACED:
             freeze_gc(self.realtime)
         if self.config.ready_file is not None:
             tmp = self.config.ready_file.with_name(self.config.ready_file.name + ".tmp")
@@ -298,7 +308,7 @@ class LoopDaemon:
         is waiting (so an in-process caller can pump its companion).
         """
         try:
-            if self.clock == "unpaced":
+            if self.clock is Clock.UNPACED:
                 self._run_unpaced(max_ticks)
             else:
                 self._run_paced(max_ticks)
@@ -351,7 +361,7 @@ class LoopDaemon:
         volts = self.volts
         u = self.u
         period = self.period_ns
-        hardware = self.clock == "hardware"
+        hardware = self.clock is Clock.HARDWARE
         pc = time.perf_counter_ns
         link = self.link
         assert link is not None
@@ -420,7 +430,9 @@ class LoopDaemon:
                 D_V3,
             )
             self._after_tick(missed)
-            if link.readable() and deadline + period - pc() > slack:
+            if self._steps and deadline + period - pc() > slack:
+                self._timed("step", self._run_step)
+            elif link.readable() and deadline + period - pc() > slack:
                 self._timed("frame", self._service_one)
             if self._outgoing and deadline + period - pc() > slack:
                 self._timed("send", self._flush_one)
@@ -622,6 +634,9 @@ class LoopDaemon:
         cpu = time.thread_time_ns() - cpu_start
         elapsed = time.perf_counter_ns() - start
         header = self.ring.arrays.header
+        header[H_OPS] += 1
+        if elapsed > OP_TARGET_NS:
+            header[H_OPS_OVER_TARGET] += 1
         if cpu > header[H_LONGEST_OP_CPU_NS]:
             header[H_LONGEST_OP_CPU_NS] = cpu
         if elapsed > self.op_max_ns.get(what, 0):
@@ -647,9 +662,12 @@ class LoopDaemon:
             remaining = deadline_ns - now - margin
             if remaining <= 0:
                 break
-            if link.readable():
+            if self._steps or link.readable():
                 if deadline_ns - now > budget:
-                    self._timed("frame", self._service_one)
+                    if self._steps:
+                        self._timed("step", self._run_step)
+                    else:
+                        self._timed("frame", self._service_one)
                     continue
                 time.sleep(remaining * 1e-9)
                 break
@@ -688,20 +706,17 @@ class LoopDaemon:
             return
         sent = 0
         while outgoing and (limit is None or sent < limit):
-            kind, fields = outgoing.popleft()
-            link.send(kind, **fields)
+            frame = outgoing.popleft()
+            if isinstance(frame, bytes):
+                link.send_body(frame)
+            else:
+                link.send(frame[0], **frame[1])
             sent += 1
 
     def _transition(self, target: LoopState, reason: str) -> None:
         check_transition(self.state, target)
         self._mirror_dirty = True
-        self._send(
-            ToCompanion.TRANSITION,
-            from_state=self.state.value,
-            to_state=target.value,
-            reason=reason,
-            tick=self.k,
-        )
+        self._transitions.append((self.state.value, target.value, reason, self.k))
         self.state = target
 
     def _run_off(self) -> None:
@@ -720,10 +735,10 @@ class LoopDaemon:
         waited idle in between or not (idle does not tick), so results do not depend on idle time.
         """
         self.current = self.queue.popleft()
-        self.phase = "rest"
+        self.phase = Phase.REST
         rest_ticks = seconds_to_ticks(self.config.effective_rest_s, self.rate_hz)
         already = self.k - self.valves_off_k
-        if self.clock == "unpaced":
+        if self.clock is Clock.UNPACED:
             self.phase_left = max(GUARD_MIN_TICKS, rest_ticks) - already
         else:
             self.phase_left = max(GUARD_MIN_TICKS, rest_ticks - already)
@@ -748,27 +763,27 @@ class LoopDaemon:
                 return
             self._start_job(job)
         elif state in (LoopState.BASELINE, LoopState.EVALUATING):
-            if self.phase == "settle":
+            if self.phase is Phase.SETTLE:
                 self._start_window()
             else:
                 self._end_window()
         else:
             self.phase_left = 1 << 62
 
-    def _start_job(self, job: Job) -> None:
+    def _start_job(self, job: QueuedJob) -> None:
         self.rest_watch = False
         self._update_q()
         job.q_pa = self.q_pa
         job.rest_s = (self.k - self.valves_off_k) / self.rate_hz
         job.started_unix = time.time()
         job.started = True
-        self.law_i = job.compiled.law_i
-        self.law_f = job.compiled.law_f
+        self.law_i = job.law_i
+        self.law_f = job.law_f
         if job.replay is not None:
             self.replay_cmds = job.replay
             self.replay_n = int(job.replay.shape[0])
         self.job_k = 0
-        self.phase = "settle"
+        self.phase = Phase.SETTLE
         self.ring_job = job.seq
         self.ring_phase = PHASE_SETTLE
         job.first_sample_index = self.k + 1 + job.settle_ticks
@@ -785,21 +800,20 @@ class LoopDaemon:
         job.first_sample_index = self.k + 1
         job.late_samples_start = self.daq.late_samples
         self.in_window = True
-        self.phase = "window"
+        self.phase = Phase.WINDOW
         self.ring_phase = PHASE_WINDOW
         self.phase_left = job.window_ticks
 
-    def _window_done(self, job: Job) -> None:
+    def _window_done(self, job: QueuedJob) -> None:
         """Tell the companion the job's window ended: counters and the kernel's raw accumulators.
 
-        The accumulators travel as bytes (``kernel.window_stats`` turns them into numbers in the
-        companion: building Python lists here costs more than a tick's slack allows).
+        One binary frame (``frames.pack_window_done``); the accumulators travel as bytes
+        (``kernel.window_stats`` turns them into numbers in the companion).
         """
         job.late_samples = self.daq.late_samples - job.late_samples_start
         self.ring.arrays.header[H_LATE_SAMPLES] = self.daq.late_samples
         sf, si = self.kstate.f, self.kstate.i
-        self._send(
-            ToCompanion.WINDOW_DONE,
+        frame = pack_window_done(
             seq=job.seq,
             eval_id=job.eval_id,
             last_k=self.k,
@@ -812,17 +826,28 @@ class LoopDaemon:
             q_pa=job.q_pa,
             started_unix=job.started_unix,
             first_sample_index=job.first_sample_index,
-            notes=list(job.notes),
+            notes=job.notes,
         )
+        self._outgoing.append(frame)
         bad_signals = si[L.I_NONFINITE] or si[L.I_SATURATED] or job.daq_errors or job.late_samples
         self.invalid_in_row = self.invalid_in_row + 1 if bad_signals else 0
 
     def _end_window(self) -> None:
+        """The window's last tick: valves OFF (through the guard) and report; the rest in the next slack."""
         job = self.current
         assert job is not None
         self._run_off()
         self.valves_off_k = self.k
+        self.phase = Phase.STOP
+        self.phase_left = 1 << 62
         self._window_done(job)
+        self._defer(self._after_window)
+
+    def _after_window(self) -> None:
+        """FAULT on too many misses or bad results in a row, else rest before the next job or idle."""
+        job = self.current
+        if job is None or self.phase is not Phase.STOP:
+            return
         if self.state is not LoopState.FAULT:
             if job.window_missed > self.config.fault_missed_per_window:
                 self.current = None
@@ -842,7 +867,7 @@ class LoopDaemon:
             self._begin_rest(f"{job.eval_id} done")
         else:
             self._idle(f"{job.eval_id} done")
-        self._collect_due = self.clock != "unpaced"
+        self._collect_due = self.clock is not Clock.UNPACED
 
     def _enter_fault(self, reason: str) -> None:
         """Valves OFF at once (not through the guard), drop the queue, keep any window measured so far."""
@@ -855,10 +880,10 @@ class LoopDaemon:
         si[L.I_TICKS_IN_STATE : L.I_TICKS_IN_STATE + L.NL] = GUARD_MIN_TICKS
         self.u[:] = 0
         job = self.current
-        if job is not None and self.phase == "window":
+        if job is not None and self.phase is Phase.WINDOW:
             job.notes.append(f"fault: {reason}")
             self._window_done(job)
-        elif job is not None:
+        elif job is not None and self.phase is not Phase.STOP:
             self._reject_dropped(job, ErrorCode.FAULT, f"the loop entered FAULT: {reason}")
         self._run_off()
         self.valves_off_k = self.k
@@ -872,11 +897,10 @@ class LoopDaemon:
         self.phase_left = 1 << 62
         self._transition(LoopState.FAULT, reason)
 
-    def _reject_dropped(self, job: Job, code: ErrorCode, message: str) -> None:
+    def _reject_dropped(self, job: QueuedJob, code: ErrorCode, message: str) -> None:
         self._send(
             ToCompanion.DROPPED,
             seq=job.seq,
-            request_id=job.request_id,
             eval_id=job.eval_id,
             code=code.value,
             message=message,
@@ -885,6 +909,7 @@ class LoopDaemon:
     # ------------------------------------------------------------------ the companion's frames
 
     def _service_one(self) -> None:
+        """Read one frame; an ``enqueue`` is unpacked here and queued in the next slack (``_defer``)."""
         link = self.link
         assert link is not None
         try:
@@ -893,15 +918,35 @@ class LoopDaemon:
             if not self.companion_lost:
                 self._companion_gone()
             return
-        if frame is not None:
-            self._apply_frame(frame)
+        if frame is None:
+            return
+        if isinstance(frame, bytes):
+            if is_enqueue(frame):
+                job = unpack_enqueue(frame)
+                self._defer(partial(self._apply_enqueue, job))
+            else:
+                self._send(ToCompanion.EVENT, event="link_frame_unknown", frame_kind=f"binary tag {frame[0]}")
+            return
+        self._apply_frame(frame)
+
+    def _defer(self, step: Callable[[], None]) -> None:
+        """Run ``step`` in a later slack, one per tick and before any frame; unpaced, at once.
+
+        Splits work that used to be one long operation (a window's end, an enqueue) into pieces
+        that each fit a tick's slack; ticks may run between the pieces, never a frame.
+        """
+        if self.clock is Clock.UNPACED:
+            step()
+        else:
+            self._steps.append(step)
+
+    def _run_step(self) -> None:
+        self._steps.popleft()()
 
     def _apply_frame(self, frame: dict[str, Any]) -> None:
         """Act on one frame from the companion (``frames.ToLoop``)."""
         kind = frame["kind"]
-        if kind == ToLoop.ENQUEUE:
-            self._apply_enqueue(frame["seq"], frame["job"])
-        elif kind == ToLoop.LEASE:
+        if kind == ToLoop.LEASE:
             if frame["client_id"] is None:
                 self._lease_lapsed()
             else:
@@ -924,11 +969,9 @@ class LoopDaemon:
         else:
             self._send(ToCompanion.EVENT, event="link_frame_unknown", frame_kind=str(kind))
 
-    def _apply_enqueue(self, seq: int, packed: dict[str, Any]) -> None:
+    def _apply_enqueue(self, job: QueuedJob) -> None:
         """Queue a job the companion accepted (or reject it if the loop stopped or faulted meanwhile)."""
-        job = job_from_frame(packed)
-        job.seq = seq
-        self._enqueued_seq = seq
+        self._enqueued_seq = job.seq
         self._mirror_dirty = True
         if self.shutting_down:
             self._reject_dropped(job, ErrorCode.SHUTTING_DOWN, "the loop is stopping")
@@ -989,7 +1032,9 @@ class LoopDaemon:
             current=None if job is None else [job.seq, job.eval_id, job.kind],
             queued=[[queued.seq, queued.eval_id, queued.kind] for queued in self.queue],
             op_max_us={what: ns / 1000 for what, ns in self.op_max_ns.items()},
+            transitions=self._transitions,
         )
+        self._transitions = []
 
     def _companion_gone(self) -> None:
         """No one can reach the loop any more: stop (valves OFF); the companion kept the spool."""

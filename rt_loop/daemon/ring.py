@@ -45,6 +45,10 @@ H_LINES = 7
 H_STATE = 8
 H_LONGEST_OP_CPU_NS = 9
 """The tick thread's CPU time in its most CPU-hungry operation besides the tick (ns)."""
+H_OPS = 10
+"""Operations of the tick thread besides the tick (frames, steps, sends, housekeeping, ...)."""
+H_OPS_OVER_TARGET = 11
+"""Those of them that took longer than the 100 us target (``loop.OP_TARGET_NS``)."""
 N_HEADER = 16
 
 # integer columns of a record
@@ -293,6 +297,8 @@ __all__ = [
     "H_LONGEST_OP_CPU_NS",
     "H_LONGEST_OP_NS",
     "H_MISSED",
+    "H_OPS",
+    "H_OPS_OVER_TARGET",
     "H_READ",
     "H_STATE",
     "H_TICKS",

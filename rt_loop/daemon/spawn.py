@@ -84,6 +84,8 @@ def _wait_ready(link: Link, timeout_s: float) -> str:
         if frame is None:
             select.select([link.fd], [], [], 0.05)
             continue
+        if isinstance(frame, bytes):
+            raise CompanionError(f"a {len(frame)}-byte binary frame came before the companion was ready")
         if frame["kind"] == ToCompanion.READY:
             return str(frame["endpoint"])
         if frame["kind"] == ToCompanion.FAILED:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -107,11 +108,24 @@ class FloorStats:
     ticks: int
     missed: int
     lateness: Histogram
+    reference_op: Histogram
 
 
-def run_floor(seconds: float, period_ns: int, margin_ns: int) -> FloorStats:
-    """Run the bare clock for ``seconds``: wake lateness and missed deadlines with no work at all."""
+def run_floor(
+    seconds: float,
+    period_ns: int,
+    margin_ns: int,
+    reference_op: Callable[[], object] | None = None,
+    reference_every: int = 1000,
+) -> FloorStats:
+    """Run the bare clock for ``seconds``: wake lateness and missed deadlines with no work at all.
+
+    With ``reference_op``, also time that call right after every ``reference_every``-th wake:
+    what the machine charges for a small piece of Python run as rarely as the loop runs its
+    per-evaluation operations (caches gone cold, the vCPU just woken).
+    """
     lateness = Histogram()
+    reference = Histogram()
     n_ticks = int(seconds * 1e9 / period_ns)
     missed = 0
     t0 = time.perf_counter_ns() + period_ns
@@ -119,9 +133,13 @@ def run_floor(seconds: float, period_ns: int, margin_ns: int) -> FloorStats:
         deadline = t0 + k * period_ns
         wake = wait_until(deadline, margin_ns)
         lateness.record(wake - deadline)
+        if reference_op is not None and k % reference_every == reference_every - 1:
+            start = time.perf_counter_ns()
+            reference_op()
+            reference.record(time.perf_counter_ns() - start)
         if time.perf_counter_ns() > deadline + period_ns:
             missed += 1
-    return FloorStats(ticks=n_ticks, missed=missed, lateness=lateness)
+    return FloorStats(ticks=n_ticks, missed=missed, lateness=lateness, reference_op=reference)
 
 
 def timing_stats(

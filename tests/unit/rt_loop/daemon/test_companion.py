@@ -10,6 +10,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 import zmq
 
@@ -32,8 +33,10 @@ from protocol.messages import (
 from rt_loop.daemon.companion import Companion
 from rt_loop.daemon.link import Link, link_pair
 from rt_loop.daemon.outcome import BaselineRef
+from rt_loop.daemon.queued import unpack_enqueue
 from rt_loop.daemon.ring import SampleRing
 from rt_loop.daemon.spawn import _child_setup
+from rt_loop.law.compile import compile_law
 from tests.unit.rt_loop.daemon.daemon_fakes import ALWAYS_ON, RIG, loop_config
 
 
@@ -65,8 +68,8 @@ class Harness:
             if not (isinstance(reply, HeartbeatReply) and reply.id is None):
                 return reply
 
-    def frames(self, want: int, timeout_s: float = 5.0) -> list[dict[str, Any]]:
-        got: list[dict[str, Any]] = []
+    def frames(self, want: int, timeout_s: float = 5.0) -> list[Any]:
+        got: list[Any] = []
         deadline = time.monotonic() + timeout_s
         while len(got) < want:
             assert time.monotonic() < deadline, f"frames so far: {got}"
@@ -120,10 +123,10 @@ def test___evaluate___is_accepted_here_and_sent_packed_to_the_loop(harness: Harn
     assert isinstance(harness.ask(Baseline(id=3, eval_id="b", window_s=0.05)), Accepted)
     accepted = harness.ask(Evaluate(id=4, eval_id="e", law=ALWAYS_ON))
     assert isinstance(accepted, Accepted) and accepted.queue_position == 1
-    baseline, evaluate = harness.frames(2)
-    assert baseline["kind"] == "enqueue" and baseline["seq"] == 1
-    assert baseline["job"]["job_kind"] == "baseline"
-    assert evaluate["seq"] == 2 and evaluate["job"]["eval_id"] == "e" and evaluate["job"]["request_id"] == 4
+    baseline, evaluate = (unpack_enqueue(frame) for frame in harness.frames(2))
+    assert (baseline.seq, baseline.kind) == (1, "baseline")
+    assert (evaluate.seq, evaluate.kind, evaluate.eval_id) == (2, "law", "e")
+    assert np.array_equal(evaluate.law_i, compile_law(ALWAYS_ON).law_i)
 
 
 def test___admission___reads_the_published_state_plus_jobs_sent_since(harness: Harness) -> None:

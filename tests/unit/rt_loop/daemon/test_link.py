@@ -13,8 +13,10 @@ from hypothesis import strategies as st
 from protocol.law import LawSpec
 from protocol.messages import Baseline, Evaluate
 from rt_loop.daemon.config import LoopConfig
-from rt_loop.daemon.jobs import baseline_job, evaluate_job, job_from_frame, job_to_frame
+from rt_loop.daemon.frames import is_window_done, pack_window_done, unpack_window_done
+from rt_loop.daemon.jobs import baseline_job, evaluate_job
 from rt_loop.daemon.link import Link, LinkClosedError, link_pair
+from rt_loop.daemon.queued import is_enqueue, pack_enqueue, unpack_enqueue
 
 
 def _pair() -> tuple[Link, Link]:
@@ -22,8 +24,8 @@ def _pair() -> tuple[Link, Link]:
     return Link(a_read, a_write), Link(b_read, b_write)
 
 
-def _drain(receiver: Link, sender: Link, want: int) -> list[dict[str, object]]:
-    frames: list[dict[str, object]] = []
+def _drain(receiver: Link, sender: Link, want: int) -> list[dict[str, object] | bytes]:
+    frames: list[dict[str, object] | bytes] = []
     for _ in range(100_000):
         sender.flush()
         frame = receiver.receive()
@@ -107,35 +109,79 @@ def test___jobs___survive_the_link_exactly(tmp_path: object) -> None:
     law = LawSpec(instructions=[(0, 1, 0, 3), (3, 4, 2, 3)], constants=[0.25], inputs=["s'1", "s'2", "h7"])
     replay = np.array([[1, 0, 1, 0], [0, 1, 0, 1]] * 5, dtype=np.uint8)
     jobs = [
-        evaluate_job(Evaluate(id=1, eval_id="law", law=law, record_trace=True), config, 2000),
+        evaluate_job(Evaluate(id=1, eval_id="law:a@1", law=law, record_trace=True), config, 2000),
         evaluate_job(Evaluate(id="r", eval_id="replay", replay=replay.tobytes()), config, 2000),
         baseline_job(Baseline(id=None, eval_id="b", window_s=0.05), config, 2000),
     ]
     loop, companion = _pair()
     try:
-        for job in jobs:
-            companion.send("enqueue", job=job_to_frame(job))
-        frames = _drain(loop, companion, len(jobs))
+        for seq, job in enumerate(jobs, start=7):
+            companion.send_body(pack_enqueue(seq, job))
+            companion.send("lease", client_id=None)
+        frames = _drain(loop, companion, 2 * len(jobs))
     finally:
         loop.close()
         companion.close()
-    for job, frame in zip(jobs, frames, strict=True):
-        back = job_from_frame(frame["job"])  # type: ignore[arg-type]
-        assert (back.kind, back.eval_id, back.request_id, back.law_hash) == (
-            job.kind,
-            job.eval_id,
-            job.request_id,
-            job.law_hash,
-        )
-        assert (back.settle_ticks, back.window_ticks, back.record_trace, back.unforced_ticks) == (
-            job.settle_ticks,
-            job.window_ticks,
-            job.record_trace,
-            job.unforced_ticks,
-        )
-        assert np.array_equal(back.compiled.law_i, job.compiled.law_i)
-        assert back.compiled.law_f.tobytes() == job.compiled.law_f.tobytes()
-        assert back.compiled.law_i.flags.writeable and back.compiled.law_i.dtype == np.int32
+    assert [f["kind"] for f in frames[1::2]] == ["lease"] * 3  # type: ignore[index]
+    for seq, (job, frame) in enumerate(zip(jobs, frames[0::2], strict=True), start=7):
+        assert isinstance(frame, bytes) and is_enqueue(frame)
+        back = unpack_enqueue(frame)
+        assert (back.seq, back.kind, back.eval_id) == (seq, job.kind, job.eval_id)
+        assert (back.settle_ticks, back.window_ticks) == (job.settle_ticks, job.window_ticks)
+        assert np.array_equal(back.law_i, job.compiled.law_i)
+        assert back.law_f.tobytes() == job.compiled.law_f.tobytes()
+        assert back.law_i.flags.writeable and back.law_i.dtype == np.int32
         assert (back.replay is None) == (job.replay is None)
         if job.replay is not None:
             assert back.replay is not None and np.array_equal(back.replay, job.replay)
+        assert (back.started, back.window_missed, back.notes) == (False, 0, [])
+
+
+def test___a_truncated_or_foreign_binary_frame___is_refused_with_its_size() -> None:
+    config = LoopConfig(min_baseline_window_s=0.05)
+    body = pack_enqueue(1, baseline_job(Baseline(id=None, eval_id="b", window_s=0.05), config, 2000))
+    with pytest.raises(ValueError, match="does not match its lengths"):
+        unpack_enqueue(body[:-1])
+    with pytest.raises(ValueError, match="not an enqueue frame"):
+        unpack_enqueue(b"\x02" + body[1:])
+    with pytest.raises(ValueError, match="not a window_done frame"):
+        unpack_window_done(body)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seq=st.integers(0, 2**62),
+    last_k=st.integers(-1, 2**62),
+    counts=st.tuples(*(st.integers(0, 2**40) for _ in range(3)), st.integers(0, 2**62)),
+    reals=st.tuples(st.floats(allow_nan=False), st.floats(allow_nan=False), st.floats(allow_nan=False)),
+    eval_id=st.text(max_size=40),
+    notes=st.lists(st.text(max_size=30), max_size=3),
+    acc=st.tuples(st.binary(max_size=64), st.binary(max_size=64)),
+)
+def test___a_window_done_frame___carries_every_field_exactly(
+    seq: int,
+    last_k: int,
+    counts: tuple[int, int, int, int],
+    reals: tuple[float, float, float],
+    eval_id: str,
+    notes: list[str],
+    acc: tuple[bytes, bytes],
+) -> None:
+    fields = {
+        "seq": seq,
+        "eval_id": eval_id,
+        "last_k": last_k,
+        "acc_f": acc[0],
+        "acc_i": acc[1],
+        "window_missed": counts[0],
+        "late_samples": counts[1],
+        "daq_errors": counts[2],
+        "first_sample_index": counts[3],
+        "rest_s": reals[0],
+        "q_pa": reals[1],
+        "started_unix": reals[2],
+        "notes": notes,
+    }
+    body = pack_window_done(**fields)  # type: ignore[arg-type]
+    assert is_window_done(body) and not is_enqueue(body)
+    assert unpack_window_done(body) == {"kind": "window_done", **fields}
