@@ -28,6 +28,32 @@ class Clock(StrEnum):
     UNPACED = "unpaced"
 
 
+NEVER = 1 << 62
+"""Ticks left in a phase that ends only when something else ends it (idle, FAULT)."""
+
+
+@dataclass(slots=True)
+class PhaseCountdown:
+    """Where a running loop is in the timeline, and how many ticks its phase has left.
+
+    ``phase`` is None while no evaluation is under way; ``left`` reaches 0 on the phase's last tick.
+    The loop counts ticks here (one, or a block of them unpaced) and turns phases when it says so.
+    """
+
+    phase: Phase | None = None
+    left: int = NEVER
+
+    def enter(self, phase: Phase | None, ticks: int = NEVER) -> None:
+        """Start ``phase`` with ``ticks`` ticks to go (None and NEVER: no evaluation)."""
+        self.phase = phase
+        self.left = ticks
+
+    def advance(self, ticks: int = 1) -> bool:
+        """Count ``ticks`` ticks; True once the phase has none left."""
+        self.left -= ticks
+        return self.left <= 0
+
+
 def seconds_to_ticks(seconds: float, rate_hz: float, name: str = "duration") -> int:
     """Whole samples in ``seconds`` at ``rate_hz`` (rounded), refusing negative or non-finite input."""
     if not seconds >= 0 or seconds == float("inf"):

@@ -36,11 +36,11 @@ from protocol import codec
 from protocol.constants import GUARD_MIN_TICKS, N_SENSORS
 from protocol.errors import ErrorCode
 from protocol.rig import RigConfig
-from protocol.timeline import Clock, Phase, seconds_to_ticks
+from protocol.timeline import Clock, Phase, PhaseCountdown, seconds_to_ticks
 from rt_loop.daemon.config import LoopConfig
 from rt_loop.daemon.frames import ToCompanion, ToLoop, pack_window_done
 from rt_loop.daemon.link import Link, LinkClosedError
-from rt_loop.daemon.queued import QueuedJob, is_enqueue, unpack_enqueue
+from rt_loop.daemon.queued import QueuedJob, unpack_enqueue
 from rt_loop.daemon.realtime import (
     RealtimeReport,
     apply_realtime,
@@ -149,7 +149,7 @@ class LoopDaemon:
             )
         # state machine and jobs
         self.state = LoopState.IDLE
-        self.phase: Phase | None = None
+        self.countdown = PhaseCountdown()
         self.queue: deque[QueuedJob] = deque()
         self.current: QueuedJob | None = None
         self._steps: deque[Callable[[], None]] = deque()
@@ -171,7 +171,6 @@ class LoopDaemon:
         self.job_k = 0
         self.k = -1
         self.t0_ns = 0
-        self.phase_left = 1 << 62
         self.valves_off_k = 0
         # counters
         self.missed_total = 0
@@ -276,6 +275,11 @@ class LoopDaemon:
         self.notify("READY=1")
         self.t0_ns = time.perf_counter_ns() + self.period_ns
         self.k = -1
+
+    @property
+    def phase(self) -> Phase | None:
+        """The timeline's phase (None while no evaluation is under way)."""
+        return self.countdown.phase
 
     @property
     def endpoint(self) -> str:
@@ -484,7 +488,7 @@ class LoopDaemon:
                     self._companion_gone()
                 continue
             # idle and closing the lines: one tick at a time, so the loop stops the tick they are OFF
-            n = 1 if self.current is None else min(room, _BLOCK_TICKS, max(1, self.phase_left))
+            n = 1 if self.current is None else min(room, _BLOCK_TICKS, max(1, self.countdown.left))
             if stop_at is not None:
                 n = min(n, stop_at - self.ticks_run)
             if self.fused is not None and self.replay_cmds is None and not self.rest_watch and n > 1:
@@ -524,8 +528,7 @@ class LoopDaemon:
         self.k += n
         self.ticks_run += n
         self.job_k += n
-        self.phase_left -= n
-        if self.phase_left <= 0:
+        if self.countdown.advance(n):
             self._phase_end()
 
     def _unpaced_tick(self) -> None:
@@ -613,10 +616,10 @@ class LoopDaemon:
             if self.in_window and self.current is not None:
                 self.current.window_missed += 1
         self.job_k += 1
-        self.phase_left -= 1
+        ended = self.countdown.advance()
         if self.rest_watch and self._p0_recovered():
-            self.phase_left = 0
-        if self.phase_left <= 0:
+            ended = True
+        if ended:
             self._timed("phase", self._phase_end)
 
     def _flush_one(self) -> None:
@@ -735,22 +738,20 @@ class LoopDaemon:
         waited idle in between or not (idle does not tick), so results do not depend on idle time.
         """
         self.current = self.queue.popleft()
-        self.phase = Phase.REST
         rest_ticks = seconds_to_ticks(self.config.effective_rest_s, self.rate_hz)
         already = self.k - self.valves_off_k
         if self.clock is Clock.UNPACED:
-            self.phase_left = max(GUARD_MIN_TICKS, rest_ticks) - already
+            self.countdown.enter(Phase.REST, max(GUARD_MIN_TICKS, rest_ticks) - already)
         else:
-            self.phase_left = max(GUARD_MIN_TICKS, rest_ticks - already)
+            self.countdown.enter(Phase.REST, max(GUARD_MIN_TICKS, rest_ticks - already))
         self.rest_watch = self.p0_index is not None and self.config.rest_p0_recovered is not None
         self._transition(LoopState.REST, reason)
-        if self.phase_left <= 0:
+        if self.countdown.left <= 0:
             self._start_job(self.current)
 
     def _idle(self, reason: str) -> None:
         self.current = None
-        self.phase = None
-        self.phase_left = 1 << 62
+        self.countdown.enter(None)
         self.rest_watch = False
         self._transition(LoopState.IDLE, reason)
 
@@ -759,16 +760,15 @@ class LoopDaemon:
         if state is LoopState.REST:
             job = self.current
             if job is None:
-                self.phase_left = 1 << 62
+                self.countdown.enter(Phase.REST)
                 return
             self._start_job(job)
-        elif state in (LoopState.BASELINE, LoopState.EVALUATING):
-            if self.phase is Phase.SETTLE:
-                self._start_window()
-            else:
-                self._end_window()
+        elif state in (LoopState.BASELINE, LoopState.EVALUATING) and self.countdown.phase is Phase.SETTLE:
+            self._start_window()
+        elif state in (LoopState.BASELINE, LoopState.EVALUATING) and self.countdown.phase is Phase.WINDOW:
+            self._end_window()
         else:
-            self.phase_left = 1 << 62
+            self.countdown.enter(self.countdown.phase)
 
     def _start_job(self, job: QueuedJob) -> None:
         self.rest_watch = False
@@ -783,12 +783,11 @@ class LoopDaemon:
             self.replay_cmds = job.replay
             self.replay_n = int(job.replay.shape[0])
         self.job_k = 0
-        self.phase = Phase.SETTLE
         self.ring_job = job.seq
         self.ring_phase = PHASE_SETTLE
         job.first_sample_index = self.k + 1 + job.settle_ticks
         self._transition(LoopState.BASELINE if job.kind == "baseline" else LoopState.EVALUATING, job.eval_id)
-        self.phase_left = job.settle_ticks
+        self.countdown.enter(Phase.SETTLE, job.settle_ticks)
         if job.settle_ticks == 0:
             self._start_window()
 
@@ -800,9 +799,8 @@ class LoopDaemon:
         job.first_sample_index = self.k + 1
         job.late_samples_start = self.daq.late_samples
         self.in_window = True
-        self.phase = Phase.WINDOW
         self.ring_phase = PHASE_WINDOW
-        self.phase_left = job.window_ticks
+        self.countdown.enter(Phase.WINDOW, job.window_ticks)
 
     def _window_done(self, job: QueuedJob) -> None:
         """Tell the companion the job's window ended: counters and the kernel's raw accumulators.
@@ -838,15 +836,14 @@ class LoopDaemon:
         assert job is not None
         self._run_off()
         self.valves_off_k = self.k
-        self.phase = Phase.STOP
-        self.phase_left = 1 << 62
+        self.countdown.enter(Phase.STOP)
         self._window_done(job)
         self._defer(self._after_window)
 
     def _after_window(self) -> None:
         """FAULT on too many misses or bad results in a row, else rest before the next job or idle."""
         job = self.current
-        if job is None or self.phase is not Phase.STOP:
+        if job is None or self.countdown.phase is not Phase.STOP:
             return
         if self.state is not LoopState.FAULT:
             if job.window_missed > self.config.fault_missed_per_window:
@@ -880,10 +877,10 @@ class LoopDaemon:
         si[L.I_TICKS_IN_STATE : L.I_TICKS_IN_STATE + L.NL] = GUARD_MIN_TICKS
         self.u[:] = 0
         job = self.current
-        if job is not None and self.phase is Phase.WINDOW:
+        if job is not None and self.countdown.phase is Phase.WINDOW:
             job.notes.append(f"fault: {reason}")
             self._window_done(job)
-        elif job is not None and self.phase is not Phase.STOP:
+        elif job is not None and self.countdown.phase is not Phase.STOP:
             self._reject_dropped(job, ErrorCode.FAULT, f"the loop entered FAULT: {reason}")
         self._run_off()
         self.valves_off_k = self.k
@@ -892,9 +889,8 @@ class LoopDaemon:
             self._reject_dropped(queued, ErrorCode.FAULT, f"the loop entered FAULT: {reason}")
         self.queue.clear()
         self.current = None
-        self.phase = None
         self.rest_watch = False
-        self.phase_left = 1 << 62
+        self.countdown.enter(None)
         self._transition(LoopState.FAULT, reason)
 
     def _reject_dropped(self, job: QueuedJob, code: ErrorCode, message: str) -> None:
@@ -921,11 +917,12 @@ class LoopDaemon:
         if frame is None:
             return
         if isinstance(frame, bytes):
-            if is_enqueue(frame):
+            try:
                 job = unpack_enqueue(frame)
-                self._defer(partial(self._apply_enqueue, job))
-            else:
-                self._send(ToCompanion.EVENT, event="link_frame_unknown", frame_kind=f"binary tag {frame[0]}")
+            except ValueError as exc:
+                self._send(ToCompanion.EVENT, event="link_frame_unknown", frame_kind=str(exc))
+                return
+            self._defer(partial(self._apply_enqueue, job))
             return
         self._apply_frame(frame)
 
@@ -996,7 +993,7 @@ class LoopDaemon:
                 self.valves_off_k = self.k
             if self.queue and self.state is LoopState.REST:
                 self.current = self.queue.popleft()
-                self.phase_left = max(self.phase_left, GUARD_MIN_TICKS)
+                self.countdown.left = max(self.countdown.left, GUARD_MIN_TICKS)
             elif self.queue:
                 self._begin_rest(f"{job.eval_id} aborted")
             else:
@@ -1021,7 +1018,7 @@ class LoopDaemon:
         self._send(
             ToCompanion.STATE,
             state=self.state.value,
-            phase=self.phase,
+            phase=self.countdown.phase,
             fault_reason=self.fault_reason,
             shutting_down=self.shutting_down,
             clock=self.clock,

@@ -299,6 +299,6 @@ def test___paced_loop___run_and_status(tmp_path: Path, capsys: pytest.CaptureFix
         )
         assert status == 0 and "top 50.0 %" in out, err
         status, out, err = lgpc(capsys, "rig", "check", "--seconds", "0.5", "--loop", paced.endpoint)
-        assert status == 0 and "all 16 taps ok" in out, err
+        assert status == 0 and "all 16 taps ok" in out, err + out
         status, out, err = lgpc(capsys, "rig", "watch", "--count", "1", "--loop", paced.endpoint)
         assert status == 0 and "software clock" in out, err

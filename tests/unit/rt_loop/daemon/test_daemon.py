@@ -424,3 +424,19 @@ def test___systemd_notifications___ready_watchdog_while_healthy_stopping(tmp_pat
     assert "WATCHDOG=1" not in sent
     daemon.shutdown()
     assert sent[-1] == "STOPPING=1"
+
+
+def test___malformed_or_unknown_link_frames___are_logged_and_the_loop_goes_on(tmp_path: Path) -> None:
+    daemon = make_daemon(tmp_path)
+    link = daemon.companion.to_loop
+    with capture_logs() as logs:
+        link.send_body(b"\x01" + bytes(60))
+        link.send("no_such_frame")
+        daemon.run(max_ticks=10)
+        daemon.pump()
+    unknown = [e for e in logs if e["event"] == "link_frame_unknown"]
+    assert len(unknown) == 2
+    assert any("does not match its lengths" in e["frame_kind"] for e in unknown)
+    assert daemon.state is LoopState.IDLE and not daemon.u.any()
+    hello_and_baseline(daemon)
+    assert evaluate(daemon, ALWAYS_ON).result.valid
