@@ -200,6 +200,9 @@ def test___lease_lapse___finishes_the_running_job_keeps_its_result_drops_the_que
         while _companion(daemon).server.lease is not None:  # type: ignore[union-attr]
             assert time.monotonic() < lapse_by
             daemon.run(max_ticks=50)
+        while daemon.queue:  # the companion's lapse frame reaches the tick thread a little later
+            assert time.monotonic() < lapse_by, "the loop kept its queue after the lease lapsed"
+            daemon.run(max_ticks=1)
         assert daemon.current is not None and daemon.current.eval_id == "e1" and not daemon.queue
         idle_by = time.monotonic() + 60.0
         while daemon.state.value != "IDLE":
