@@ -98,8 +98,8 @@ def floor(seconds: float, cpu: int | None) -> dict[str, float]:
     }
 
 
-def _fused_setup() -> tuple[tuple[Any, ...], Any, Any, np.ndarray]:
-    """A fresh simulated plant's fused arguments, law (a) compiled, a kernel state and the lines."""
+def _fused_setup() -> tuple[Any, Any, Any, np.ndarray]:
+    """A fresh simulated plant (its ``PlantState``), law (a) compiled, a kernel state and the lines."""
     from hw_drivers.fused import fused_arguments
     from hw_drivers.sim_daq import SimulatedDaq
     from protocol.rig import RigConfig
@@ -127,7 +127,7 @@ def tick_path(ticks: int = 20_000) -> None:
             if paced:
                 wait_until(t0 + k * PERIOD_NS, MARGIN_NS)
             start = time.perf_counter_ns()
-            tick(*arguments, law.law_i, law.law_f, state.f, state.i, k, True, u)
+            tick(arguments, law.law_i, law.law_f, state.f, state.i, k, True, u)
             times[k] = (time.perf_counter_ns() - start) / 1000
         name = "paced" if paced else "back_to_back"
         p99[name] = float(np.percentile(times[100:], 99))
@@ -150,7 +150,7 @@ def spin_tick_paced(ticks: int) -> float:
     for k in range(ticks):
         deadline = t0 + k * PERIOD_NS
         sleep_until(deadline, MARGIN_NS)
-        spin(*arguments, law.law_i, law.law_f, state.f, state.i, k, True, u, deadline, out)
+        spin(arguments, law.law_i, law.law_f, state.f, state.i, k, True, u, deadline, out)
         compute[k] = (out[T_DONE] - out[T_WAKE]) / 1000
     p99 = float(np.percentile(compute[100:], 99))
     _figure("spin_tick_paced_p50_us", float(np.percentile(compute[100:], 50)))

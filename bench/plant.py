@@ -7,7 +7,15 @@ SIMFF law H(h5/h8 - 0.622)), evaluation_10s_law_a_ms (the same with the foundati
 30-instruction law (a) on s'1..s'12, bench/_laws.py), plus the plant-only share of an
 evaluation and the real-time factors (simulated seconds per wall second).
 
-    python bench/plant.py [--repeats 5] [--steps 200000]
+The plant's arrays travel as one ``sim_plant.PlantState``; ``*_before`` figures time the old
+form (eleven arrays per call, bench/_plant_before.py) in the same run, interleaved, and
+``*_ratio_vs_before`` is after / before (below 1: the structure is cheaper):
+sim_tick_call_ns and spin_tick_call_ns (one call from Python, back to back, deadline past),
+spin_tick_paced_call_p50_us / _p99_us (the call's wall time after a 400 us sleep, as the
+paced loop pays it with cold caches), run_ticks_ns_per_tick (the unpaced loop's numba block,
+4096 ticks a call) and evaluate_ns_per_tick (``rt_loop.law.batch._evaluate``, 11.5 s timeline).
+
+    python bench/plant.py [--repeats 5] [--steps 200000] [--paced-ticks 4000]
 """
 
 from __future__ import annotations
@@ -15,21 +23,34 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numba
 import numpy as np
+from numpy.typing import NDArray
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bench import _plant_before as before
 from bench._laws import law_a
+from hw_drivers.fused import sim_tick
+from hw_drivers.sim_daq import SimulatedDaq
+from hw_drivers.spin_tick import new_times, spin_tick
 from protocol.law import OPCODE, LawSpec
-from rt_loop.law.batch import Timeline, evaluate_law
-from rt_loop.law.compile import compile_law
+from protocol.timeline import PhaseTicks
+from rt_loop.daemon.ring import SampleRing
+from rt_loop.daemon.unpaced import run_ticks
+from rt_loop.law.batch import N_BACC, Timeline, _evaluate, evaluate_law
+from rt_loop.law.compile import OFF_LAW, compile_law
+from rt_loop.law.kernel import new_state as new_kernel_state
 from sim_plant import layout as L
+from sim_plant.config import PlantConfig
 from sim_plant.model import plant_step
 from sim_plant.openloop import PeriodicCase, evaluate_pattern
-from sim_plant.plant import Plant
+from sim_plant.plant import Plant, new_plant_state
+from sim_plant.state import PlantState
 
 SIMFF = LawSpec(
     instructions=[(0, 1, OPCODE["/"], 2), (2, 3, OPCODE["-"], 2)], constants=[0.622], inputs=["h5", "h8"]
@@ -38,29 +59,157 @@ TIMELINE = Timeline(rest_s=1.0, settle_s=0.5, window_s=10.0)
 SIMULATED_S = TIMELINE.rest_s + TIMELINE.settle_s + TIMELINE.window_s
 
 
+_step_before: Any = before.plant_step_before
+_evaluate_before: Any = before.evaluate_before
+
+
 @numba.njit(cache=False)
-def _drive(pf, shapes, table, xf, xi, rng, n):
-    u = np.zeros(4, dtype=np.uint8)
-    y = np.zeros(16)
-    diag = np.zeros(L.N_DIAG)
+def _drive(state, n):
+    u = state.latch
     for k in range(n):
         on = 1 if k % 6 < 2 else 0
         for e in range(4):
             u[e] = on
-        plant_step(pf, shapes, table, xf, xi, rng, u, y, diag)
+        plant_step(state)
+    return state.cp[0]
+
+
+@numba.njit(cache=False)
+def _drive_before(pf, shapes, table, xf, xi, rng, u, y, diag, n):
+    for k in range(n):
+        on = 1 if k % 6 < 2 else 0
+        for e in range(4):
+            u[e] = on
+        _step_before(pf, shapes, table, xf, xi, rng, u, y, diag)
     return y[0]
 
 
-def plant_step_ns(multi: bool, steps: int, repeats: int) -> float:
-    """Best ns per plant step over ``repeats`` runs of ``steps`` forced samples."""
-    a = Plant(seed=0, multi_input=multi).arrays
-    _drive(a.pf, a.shapes, a.table, a.xf, a.xi, a.rng, 1000)
-    best = np.inf
-    for _ in range(repeats):
-        start = time.perf_counter()
-        _drive(a.pf, a.shapes, a.table, a.xf, a.xi, a.rng, steps)
-        best = min(best, time.perf_counter() - start)
-    return float(best / steps * 1e9)
+def interleaved_best(calls: dict[str, Callable[[], object]], rounds: int) -> dict[str, float]:
+    """Best wall time (ns) of each call over ``rounds`` rounds, the calls taking turns (same load)."""
+    for call in calls.values():
+        call()
+    best = dict.fromkeys(calls, np.inf)
+    for _ in range(rounds):
+        for name, call in calls.items():
+            start = time.thread_time_ns()
+            call()
+            best[name] = min(best[name], time.thread_time_ns() - start)
+    return best
+
+
+def plant_step_ns(multi: bool, steps: int, repeats: int) -> tuple[float, float]:
+    """Best ns per plant step (structure, then the old nine arrays) over ``steps`` forced samples."""
+    new = Plant(seed=0, multi_input=multi).state
+    old = Plant(seed=0, multi_input=multi).state.arrays[:9]
+    drive: Any = _drive
+    drive_before: Any = _drive_before
+    calls = {"new": lambda: drive(new, steps), "old": lambda: drive_before(*old, steps)}
+    best = interleaved_best(calls, repeats)
+    return best["new"] / steps, best["old"] / steps
+
+
+def _fused() -> tuple[PlantState, PlantState, Any, Any, NDArray[np.uint8], NDArray[np.int64]]:
+    """Two simulated plants on the same seed (one per form), law (a), a kernel state, lines, times."""
+    states = []
+    for _ in range(2):
+        daq = SimulatedDaq(seed=1)
+        daq.start()
+        states.append(daq.fused_state(np.zeros(daq.n_analog)))
+    return states[0], states[1], compile_law(law_a()), new_kernel_state(), np.zeros(4, np.uint8), new_times()
+
+
+def call_ns(calls_per_round: int, rounds: int) -> dict[str, float]:
+    """ns per call from Python of sim_tick and spin_tick (deadline past), structure vs eleven arrays."""
+    new, old_state, law, ks, u, times = _fused()
+    old = before.arguments(old_state)
+    li, lf, sf, si = law.law_i, law.law_f, ks.f, ks.i
+    tick: Any = sim_tick
+    spin: Any = spin_tick
+    tick_before: Any = before.sim_tick_before
+    spin_before: Any = before.spin_tick_before
+
+    def repeat(call: Callable[[], object]) -> Callable[[], None]:
+        def run() -> None:
+            for _ in range(calls_per_round):
+                call()
+
+        return run
+
+    best = interleaved_best(
+        {
+            "sim_tick": repeat(lambda: tick(new, li, lf, sf, si, 0, True, u)),
+            "sim_tick_before": repeat(lambda: tick_before(*old, li, lf, sf, si, 0, True, u)),
+            "spin_tick": repeat(lambda: spin(new, li, lf, sf, si, 0, True, u, 0, times)),
+            "spin_tick_before": repeat(lambda: spin_before(*old, li, lf, sf, si, 0, True, u, 0, times)),
+        },
+        rounds,
+    )
+    return {name: value / calls_per_round for name, value in best.items()}
+
+
+def paced_call_us(ticks: int, blocks: int = 8) -> dict[str, tuple[float, float]]:
+    """p50/p99 wall time (us) of a ``spin_tick`` call 400 us after the last (cold caches), per form."""
+    new, old_state, law, ks, u, times = _fused()
+    old = before.arguments(old_state)
+    li, lf, sf, si = law.law_i, law.law_f, ks.f, ks.i
+    spin: Any = spin_tick
+    spin_before: Any = before.spin_tick_before
+    forms: dict[str, Callable[[], None]] = {
+        "after": lambda: spin(new, li, lf, sf, si, 0, True, u, 0, times),
+        "before": lambda: spin_before(*old, li, lf, sf, si, 0, True, u, 0, times),
+    }
+    samples: dict[str, list[float]] = {name: [] for name in forms}
+    per_block = max(1, ticks // blocks)
+    for _ in range(blocks):
+        for name, call in forms.items():
+            for _ in range(per_block):
+                time.sleep(400e-6)
+                start = time.perf_counter_ns()
+                call()
+                samples[name].append((time.perf_counter_ns() - start) / 1e3)
+    return {name: (float(np.percentile(v, 50)), float(np.percentile(v, 99))) for name, v in samples.items()}
+
+
+def block_ns_per_tick(repeats: int) -> tuple[float, float]:
+    """ns per tick of the unpaced loop's ``run_ticks`` (4096 ticks a call), structure vs eleven arrays."""
+    new, old_state, law, ks, u, _ = _fused()
+    old = before.arguments(old_state)
+    n = 4096
+    ring = SampleRing(0, capacity=n).arrays
+    ring_args = (ring.header, ring.ints, ring.floats, ring.diag, ring.lines, 0, 0, 0, L.D_M, L.D_V3, n)
+    li, lf, sf, si = law.law_i, law.law_f, ks.f, ks.i
+    block: Any = run_ticks
+    block_before: Any = before.run_ticks_before
+    best = interleaved_best(
+        {
+            "new": lambda: block(new, li, lf, sf, si, 0, True, u, *ring_args),
+            "old": lambda: block_before(*old, li, lf, sf, si, 0, True, u, *ring_args),
+        },
+        repeats,
+    )
+    return best["new"] / n, best["old"] / n
+
+
+def evaluate_ns_per_tick(repeats: int) -> tuple[float, float]:
+    """ns per sample of ``rt_loop.law.batch._evaluate`` on law (a), structure vs the old six arrays."""
+    law = compile_law(law_a())
+    phases = PhaseTicks.from_seconds(TIMELINE.rest_s, TIMELINE.settle_s, TIMELINE.window_s, 2000.0)
+    n = phases.rest + phases.settle + phases.window
+
+    def run(old: bool) -> None:
+        plant = new_plant_state(PlantConfig(), 0, False)
+        ks = new_kernel_state()
+        bacc = np.zeros(N_BACC)
+        trace = (np.zeros((0, 16)), np.zeros((0, 4), np.uint8), np.zeros((0, L.N_DIAG)), 0)
+        timeline = (law.law_i, law.law_f, OFF_LAW.law_i, OFF_LAW.law_f, ks.f, ks.i)
+        windows = (phases.rest, phases.settle, phases.window, bacc)
+        if old:
+            _evaluate_before(*plant.arrays[:6], *timeline, *windows, *trace)
+        else:
+            _evaluate(plant, *timeline, *windows, *trace)
+
+    best = interleaved_best({"new": lambda: run(False), "old": lambda: run(True)}, repeats)
+    return best["new"] / n, best["old"] / n
 
 
 def best_ms(function, repeats: int) -> float:  # type: ignore[no-untyped-def]
@@ -78,12 +227,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--steps", type=int, default=200_000)
+    parser.add_argument("--paced-ticks", type=int, default=4000)
     args = parser.parse_args()
     simff = compile_law(SIMFF)
     law = compile_law(law_a())
     pattern = PeriodicCase(6, 2).pattern()
-    single = plant_step_ns(False, args.steps, args.repeats)
-    multi = plant_step_ns(True, args.steps, args.repeats)
+    single, single_before = plant_step_ns(False, args.steps, args.repeats)
+    multi, multi_before = plant_step_ns(True, args.steps, args.repeats)
     simff_ms = best_ms(lambda: evaluate_law(simff, 0, TIMELINE, baseline_mean_cp=-0.2), args.repeats)
     law_a_ms = best_ms(lambda: evaluate_law(law, 0, TIMELINE, baseline_mean_cp=-0.2), args.repeats)
     plant_only_ms = best_ms(
@@ -99,6 +249,29 @@ def main() -> None:
     print(f"evaluation_realtime_factor_simff: {SIMULATED_S / (simff_ms * 1e-3):.0f}")
     print(f"evaluation_realtime_factor_law_a: {SIMULATED_S / (law_a_ms * 1e-3):.0f}")
     print(f"law_a_effective_instructions: {law.n_effective}")
+    print(f"plant_step_ns_single_before: {single_before:.0f}")
+    print(f"plant_step_ns_multi_before: {multi_before:.0f}")
+    print(f"plant_step_ratio_vs_before_single: {single / single_before:.3f}")
+    print(f"plant_step_ratio_vs_before_multi: {multi / multi_before:.3f}")
+    calls = call_ns(2000, 10 * args.repeats)
+    for name in ("sim_tick", "spin_tick"):
+        print(f"{name}_call_ns: {calls[name]:.0f}")
+        print(f"{name}_call_ns_before: {calls[name + '_before']:.0f}")
+        print(f"{name}_call_ratio_vs_before: {calls[name] / calls[name + '_before']:.3f}")
+    paced = paced_call_us(args.paced_ticks)
+    for i, quantile in enumerate(("p50", "p99")):
+        print(f"spin_tick_paced_call_{quantile}_us: {paced['after'][i]:.2f}")
+        print(f"spin_tick_paced_call_{quantile}_us_before: {paced['before'][i]:.2f}")
+        ratio = paced["after"][i] / paced["before"][i]
+        print(f"spin_tick_paced_call_{quantile}_ratio_vs_before: {ratio:.3f}")
+    block, block_before = block_ns_per_tick(4 * args.repeats)
+    print(f"run_ticks_ns_per_tick: {block:.0f}")
+    print(f"run_ticks_ns_per_tick_before: {block_before:.0f}")
+    print(f"run_ticks_ratio_vs_before: {block / block_before:.3f}")
+    evaluate, evaluate_before = evaluate_ns_per_tick(args.repeats)
+    print(f"evaluate_ns_per_tick: {evaluate:.0f}")
+    print(f"evaluate_ns_per_tick_before: {evaluate_before:.0f}")
+    print(f"evaluate_ratio_vs_before: {evaluate / evaluate_before:.3f}")
 
 
 if __name__ == "__main__":

@@ -14,12 +14,10 @@ the auxiliaries: role ``reservoir_pressure`` reads the plant's P0 in bar
 Volts are not clipped to a channel's range, so the loop's range check sees an out-of-range value.
 
 Fused loops: ``simulated_read`` is the njit body of ``read_into``; a caller's own njit loop
-can call it and then the tick kernel, with the arrays ``fused_arguments()`` returns.
+can call it and then the tick kernel, on the ``PlantState`` ``fused_state(volts)`` returns.
 """
 
 from __future__ import annotations
-
-from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,7 +29,8 @@ from sim_plant import keep_alive, plant_jit
 from sim_plant import layout as PL
 from sim_plant.config import PlantConfig
 from sim_plant.model import plant_step
-from sim_plant.plant import PlantArrays, new_arrays
+from sim_plant.plant import new_plant_state
+from sim_plant.state import PlantState
 
 DEFAULT_Q_PA: float = 137.8
 """q = 0.5 rho U^2 at 15 m/s, used when the rig measures q with a Pitot tube."""
@@ -43,39 +42,19 @@ N_CONVERSION_ROWS = 3
 
 
 @plant_jit
-def simulated_read(
-    pf: NDArray[np.float64],
-    shapes: NDArray[np.float64],
-    table: NDArray[np.float64],
-    xf: NDArray[np.float64],
-    xi: NDArray[np.int64],
-    rng: NDArray[np.uint64],
-    latch: NDArray[np.uint8],
-    cp: NDArray[np.float64],
-    diag: NDArray[np.float64],
-    conversion: NDArray[np.float64],
-    volts: NDArray[np.float64],
-) -> None:
-    """Step the plant with the latched lines and write every analog channel in volts."""
-    plant_step(pf, shapes, table, xf, xi, rng, latch, cp, diag)
-    p0 = diag[PL.D_P0]
+def simulated_read(plant: PlantState) -> None:
+    """Step the plant with its latched lines and write every analog channel into ``plant.volts``."""
+    plant_step(plant)
+    cp = plant.cp
+    conversion = plant.conversion
+    volts = plant.volts
+    p0 = plant.diag[PL.D_P0]
     for j in range(conversion.shape[1]):
         value = conversion[C_OFFSET, j] + conversion[C_P0, j] * p0
         if j < 16:
             value += conversion[C_GAIN, j] * cp[j]
         volts[j] = value
-    keep_alive(pf, shapes, table, xf, xi, rng, latch, cp, diag, conversion, volts)
-
-
-@dataclass(frozen=True)
-class FusedArguments:
-    """What ``simulated_read`` takes, in order (the loop's njit code may call it directly)."""
-
-    arrays: PlantArrays
-    latch: NDArray[np.uint8]
-    cp: NDArray[np.float64]
-    diag: NDArray[np.float64]
-    conversion: NDArray[np.float64]
+    keep_alive(plant, cp, conversion, volts)
 
 
 def conversion_table(rig: RigConfig, q_pa: float) -> NDArray[np.float64]:
@@ -100,6 +79,11 @@ def conversion_table(rig: RigConfig, q_pa: float) -> NDArray[np.float64]:
     return table
 
 
+def _bindable(volts: NDArray[np.float64], shape: tuple[int, ...]) -> bool:
+    """Whether ``simulated_read`` can write ``volts`` directly (else it is filled by a copy)."""
+    return volts.shape == shape and bool(volts.flags.c_contiguous) and bool(volts.flags.writeable)
+
+
 class SimulatedDaq:
     """The plant behind the DAQ interface; software clock, one-sample output latch."""
 
@@ -122,11 +106,13 @@ class SimulatedDaq:
         self.multi_input = multi_input
         self.paced = paced
         self.seed = seed
-        self._conversion = conversion_table(self.rig, self.q_pa)
-        self._arrays = new_arrays(self.plant_config, seed, multi_input)
-        self._latch = np.zeros(N_VALVE_LINES, dtype=np.uint8)
-        self._cp = np.zeros(N_SENSORS, dtype=np.float64)
-        self._diag = np.zeros(PL.N_DIAG, dtype=np.float64)
+        self._state = new_plant_state(
+            self.plant_config,
+            seed,
+            multi_input,
+            conversion_table(self.rig, self.q_pa),
+            np.zeros(self.rig.n_analog),
+        )
         self._started = False
         self._samples = 0
 
@@ -153,17 +139,20 @@ class SimulatedDaq:
     @property
     def cp(self) -> NDArray[np.float64]:
         """The 16 recorded Cp of the last sample (before the volts conversion)."""
-        return self._cp
+        cp: NDArray[np.float64] = self._state.cp
+        return cp
 
     @property
     def diag(self) -> NDArray[np.float64]:
         """Plant diagnostics of the last sample (columns sim_plant.layout.DIAG_NAMES)."""
-        return self._diag
+        diag: NDArray[np.float64] = self._state.diag
+        return diag
 
     @property
     def latched_lines(self) -> NDArray[np.uint8]:
         """The lines the next sample will apply."""
-        return self._latch
+        latch: NDArray[np.uint8] = self._state.latch
+        return latch
 
     def set_q_pa(self, q_pa: float) -> None:
         """Change the simulated flow's dynamic pressure from the next sample on (sensors and Pitot).
@@ -172,26 +161,36 @@ class SimulatedDaq:
         """
         if not (np.isfinite(q_pa) and q_pa > 0):
             raise ValueError(f"q_pa = {q_pa!r}; the simulated flow needs a positive dynamic pressure in Pa")
-        self._conversion[:] = conversion_table(self.rig, float(q_pa))
+        self._state.conversion[:] = conversion_table(self.rig, float(q_pa))
         self.q_pa = float(q_pa)
 
-    def fused_arguments(self) -> FusedArguments:
-        """The live arrays ``simulated_read`` mutates (share them; do not copy)."""
-        return FusedArguments(self._arrays, self._latch, self._cp, self._diag, self._conversion)
+    def fused_state(self, volts: NDArray[np.float64]) -> PlantState:
+        """The live plant (share it; do not copy) with ``volts`` as the buffer ``simulated_read`` fills.
+
+        ``volts`` must be float64[n_analog]; the structure shares every other array with this DAQ.
+        """
+        if volts.dtype != np.float64 or volts.shape != (self.rig.n_analog,):
+            raise ValueError(
+                f"volts buffer is {volts.dtype}{list(volts.shape)}; "
+                f"give float64[{self.rig.n_analog}] (one value per analog channel)"
+            )
+        if volts is self._state.volts:
+            return self._state
+        return self._state.replace(volts=volts)
 
     def reset(self, seed: int | None = None) -> None:
         """The plant back to its initial state (reseeded), lines OFF."""
         if seed is not None:
             self.seed = seed
-        fresh = new_arrays(self.plant_config, self.seed, self.multi_input)
+        fresh = new_plant_state(self.plant_config, self.seed, self.multi_input)
         for name in ("xf", "xi", "rng"):
-            getattr(self._arrays, name)[:] = getattr(fresh, name)
-        self._latch[:] = 0
+            getattr(self._state, name)[:] = getattr(fresh, name)
+        self._state.latch[:] = 0
         self._samples = 0
 
     def start(self) -> None:
         """Valves OFF; ready to read. The plant keeps its state across start/close."""
-        self._latch[:] = 0
+        self._state.latch[:] = 0
         self._started = True
 
     def read_into(self, volts: NDArray[np.float64]) -> int:
@@ -202,20 +201,12 @@ class SimulatedDaq:
             raise DaqReadError(
                 f"read buffer is {volts.dtype}[{volts.shape[0]}]; give float64[>= {self.rig.n_analog}]", 0
             )
-        a = self._arrays
-        simulated_read(
-            a.pf,
-            a.shapes,
-            a.table,
-            a.xf,
-            a.xi,
-            a.rng,
-            self._latch,
-            self._cp,
-            self._diag,
-            self._conversion,
-            volts,
-        )
+        state = self._state
+        if volts is not state.volts and _bindable(volts, state.volts.shape):
+            state = self._state = state.replace(volts=volts)  # the loop reads into one buffer: bound once
+        simulated_read(state)
+        if volts is not state.volts:
+            volts[: self.rig.n_analog] = state.volts
         self._samples += 1
         return 1
 
@@ -230,12 +221,13 @@ class SimulatedDaq:
                 f"single-input simulated plant got lines {list(map(int, lines))}; build "
                 "SimulatedDaq(multi_input=True) to drive the edges independently"
             )
+        latch = self._state.latch
         for e in range(N_VALVE_LINES):
-            self._latch[e] = 1 if lines[e] else 0
+            latch[e] = 1 if lines[e] else 0
 
     def safe_state(self) -> None:
         """Every line OFF from the next sample on. Never raises."""
-        self._latch[:] = 0
+        self._state.latch[:] = 0
 
     def close(self) -> None:
         """Lines OFF and stop reading. Idempotent."""

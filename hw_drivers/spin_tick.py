@@ -20,11 +20,12 @@ from numba.core import cgutils as _cgutils
 from numba.extending import intrinsic
 from numpy.typing import NDArray
 
-from hw_drivers.fused import scratch_copies, sim_tick
+from hw_drivers.fused import sim_tick
 from rt_loop.law import kernel
-from rt_loop.law._jit import kernel_jit, kernel_jit_inline
+from rt_loop.law._jit import keep_alive, kernel_jit, kernel_jit_inline
 from rt_loop.law.compile import OFF_LAW
 from sim_plant.rng import LANE_MASK, XORSHIFT_MULTIPLIER, xorshift_next
+from sim_plant.state import PlantState
 
 if sys.platform != "linux":  # pragma: no cover - the loop runs on Linux only
     raise ImportError("hw_drivers.spin_tick reads CLOCK_MONOTONIC through glibc's clock_gettime (Linux only)")
@@ -116,17 +117,7 @@ def _prefetch_noise(table: NDArray[np.float64], rng: NDArray[np.uint64]) -> None
 
 @kernel_jit
 def spin_tick(
-    pf: NDArray[np.float64],
-    shapes: NDArray[np.float64],
-    table: NDArray[np.float64],
-    xf: NDArray[np.float64],
-    xi: NDArray[np.int64],
-    rng: NDArray[np.uint64],
-    latch: NDArray[np.uint8],
-    cp: NDArray[np.float64],
-    diag: NDArray[np.float64],
-    conversion: NDArray[np.float64],
-    volts: NDArray[np.float64],
+    plant: PlantState,
     law_i: NDArray[np.int32],
     law_f: NDArray[np.float64],
     sf: NDArray[np.float64],
@@ -145,46 +136,28 @@ def spin_tick(
         raise ValueError("spin_tick: times must be int64[2] (wake_ns, done_ns)")
     now: int = _clock_monotonic_ns()
     if now < deadline_ns:
-        _prefetch_all(pf)
-        _prefetch_all(shapes)
-        _prefetch_all(xf)
-        _prefetch_all(xi)
-        _prefetch_all(rng)
-        _prefetch_all(latch)
-        _prefetch_all(cp)
-        _prefetch_all(diag)
-        _prefetch_all(conversion)
-        _prefetch_all(volts)
+        _prefetch_all(plant.pf)
+        _prefetch_all(plant.shapes)
+        _prefetch_all(plant.xf)
+        _prefetch_all(plant.xi)
+        _prefetch_all(plant.rng)
+        _prefetch_all(plant.latch)
+        _prefetch_all(plant.cp)
+        _prefetch_all(plant.diag)
+        _prefetch_all(plant.conversion)
+        _prefetch_all(plant.volts)
         _prefetch_all(law_i)
         _prefetch_all(law_f)
         _prefetch_all(sf)
         _prefetch_all(si)
         _prefetch_all(u)
-        _prefetch_noise(table, rng)
+        _prefetch_noise(plant.table, plant.rng)
         while now < deadline_ns:
             now = _clock_monotonic_ns()
     times[T_WAKE] = now
-    sim_tick(
-        pf,
-        shapes,
-        table,
-        xf,
-        xi,
-        rng,
-        latch,
-        cp,
-        diag,
-        conversion,
-        volts,
-        law_i,
-        law_f,
-        sf,
-        si,
-        k,
-        in_window,
-        u,
-    )
+    sim_tick(plant, law_i, law_f, sf, si, k, in_window, u)
     times[T_DONE] = _clock_monotonic_ns()
+    keep_alive(plant, law_i, law_f, sf, si, u, times)
 
 
 def new_times() -> NDArray[np.int64]:
@@ -192,20 +165,20 @@ def new_times() -> NDArray[np.int64]:
     return np.zeros(N_TIMES, dtype=np.int64)
 
 
-def warm_up_spin_tick(arguments: tuple[Any, ...]) -> None:
-    """Compile (or load) ``spin_tick`` before deadlines matter, on scratch copies of the plant arrays.
+def warm_up_spin_tick(plant: PlantState) -> None:
+    """Compile (or load) ``spin_tick`` before deadlines matter, on a scratch copy of the plant.
 
-    ``arguments`` is what ``fused.fused_arguments`` returns; both the early (prefetch and spin)
+    ``plant`` is what ``fused.fused_arguments`` returns; both the early (prefetch and spin)
     and the late path run once.
     """
-    scratch = scratch_copies(arguments)
+    scratch = plant.scratch_copy()
     state = kernel.new_state()
     u = np.zeros(4, dtype=np.uint8)
     times = new_times()
     tick: Any = spin_tick
     for ahead_ns in (20_000, -1):
         deadline = time.perf_counter_ns() + ahead_ns
-        tick(*scratch, OFF_LAW.law_i, OFF_LAW.law_f, state.f, state.i, 0, False, u, deadline, times)
+        tick(scratch, OFF_LAW.law_i, OFF_LAW.law_f, state.f, state.i, 0, False, u, deadline, times)
 
 
 __all__ = [

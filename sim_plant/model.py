@@ -1,10 +1,11 @@
 """The plant kernels: one 0.5 ms sample of the reduced-order model (sim_plant_model.md).
 
-``plant_step`` advances one sample: valve delay line -> 4 actuator sub-steps per edge
-(explicit Euler, the note's order, factors h/tau used literally) -> reservoir -> wake
-(Euler-Maruyama) -> taps -> tube FIR -> electronic noise. It writes the 16 recorded Cp
-into ``y`` and the diagnostics (``layout.D_*``) into ``diag``. Single-input mode keeps one
-actuator state for the four edges (the fast path); multiple-input mode keeps four.
+``plant_step`` advances one sample of a ``PlantState`` (sim_plant.state): valve delay line
+-> 4 actuator sub-steps per edge (explicit Euler, the note's order, factors h/tau used
+literally) -> reservoir -> wake (Euler-Maruyama) -> taps -> tube FIR -> electronic noise.
+It applies the commands in ``latch`` and writes the 16 recorded Cp into ``cp`` and the
+diagnostics (``layout.D_*``) into ``diag``. Single-input mode keeps one actuator state for
+the four edges (the fast path); multiple-input mode keeps four.
 
 Noise: 10 xorshift64* words per sample, 4 normal draws each (see ``rng``), always in the
 same order whatever the mode or the bistable switch: word 0 = wake (a_r, a_i, x_b, drift),
@@ -22,6 +23,7 @@ from numpy.typing import NDArray
 from sim_plant import layout as L
 from sim_plant._jit import keep_alive, plant_jit, plant_jit_inline
 from sim_plant.rng import LANE_MASK, XORSHIFT_MULTIPLIER, xorshift_next
+from sim_plant.state import PlantState
 
 _S16 = np.uint64(16)
 _S32 = np.uint64(32)
@@ -142,8 +144,8 @@ def _draw(table: NDArray[np.float64], word: np.uint64, lane: int) -> float:
     return float(table[(word >> np.uint64(16 * lane)) & LANE_MASK])
 
 
-@plant_jit
-def plant_step(
+@plant_jit_inline
+def advance(
     pf: NDArray[np.float64],
     shapes: NDArray[np.float64],
     table: NDArray[np.float64],
@@ -154,7 +156,7 @@ def plant_step(
     y: NDArray[np.float64],
     diag: NDArray[np.float64],
 ) -> None:
-    """Advance the plant one sample with the commands ``u`` handed to it at this step."""
+    """The body of ``plant_step`` on the arrays it reads and writes (inlined; call ``plant_step``)."""
     multi = xi[L.I_MULTI] != 0
     n_lanes = 4 if multi else 1
     nsub = xi[L.I_NSUB]
@@ -432,27 +434,35 @@ def plant_step(
 
 
 @plant_jit
+def plant_step(state: PlantState) -> None:
+    """Advance the plant one sample with ``state.latch``; Cp into ``state.cp``, diagnostics ``state.diag``."""
+    pf = state.pf
+    shapes = state.shapes
+    table = state.table
+    xf = state.xf
+    xi = state.xi
+    rng = state.rng
+    u = state.latch
+    y = state.cp
+    diag = state.diag
+    advance(pf, shapes, table, xf, xi, rng, u, y, diag)
+    keep_alive(pf, shapes, table, xf, xi, rng, u, y, diag, state)
+
+
+@plant_jit
 def plant_run(
-    pf: NDArray[np.float64],
-    shapes: NDArray[np.float64],
-    table: NDArray[np.float64],
-    xf: NDArray[np.float64],
-    xi: NDArray[np.int64],
-    rng: NDArray[np.uint64],
-    commands: NDArray[np.uint8],
-    cp_out: NDArray[np.float64],
-    diag_out: NDArray[np.float64],
+    state: PlantState, commands: NDArray[np.uint8], cp_out: NDArray[np.float64], diag_out: NDArray[np.float64]
 ) -> None:
     """Step once per row of ``commands`` (n x 4, as handed to the plant), recording every sample."""
-    u = np.zeros(4, dtype=np.uint8)
-    y = np.zeros(16, dtype=np.float64)
-    diag = np.zeros(L.N_DIAG, dtype=np.float64)
+    u = state.latch
+    y = state.cp
+    diag = state.diag
     for k in range(commands.shape[0]):
         for e in range(4):
             u[e] = commands[k, e]
-        plant_step(pf, shapes, table, xf, xi, rng, u, y, diag)
+        plant_step(state)
         for i in range(16):
             cp_out[k, i] = y[i]
         for j in range(L.N_DIAG):
             diag_out[k, j] = diag[j]
-    keep_alive(pf, shapes, table, xf, xi, rng, commands, cp_out, diag_out, u, y, diag)
+    keep_alive(state, commands, cp_out, diag_out, u, y, diag)

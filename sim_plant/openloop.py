@@ -20,7 +20,8 @@ from sim_plant import layout as L
 from sim_plant._jit import keep_alive, plant_jit
 from sim_plant.config import N_EDGES, N_TAPS, PlantConfig
 from sim_plant.model import plant_step
-from sim_plant.plant import new_arrays
+from sim_plant.plant import new_plant_state
+from sim_plant.state import PlantState
 
 GUARD_MIN_SAMPLES: int = 2
 """1 ms minimum ON and OFF time at 2 kHz (protocol.GUARD_MIN_TICKS)."""
@@ -103,12 +104,7 @@ def validate_pattern(pattern: NDArray[np.uint8]) -> NDArray[np.uint8]:
 
 @plant_jit
 def run_pattern(
-    pf: NDArray[np.float64],
-    shapes: NDArray[np.float64],
-    table: NDArray[np.float64],
-    xf: NDArray[np.float64],
-    xi: NDArray[np.int64],
-    rng: NDArray[np.uint64],
+    state: PlantState,
     pattern: NDArray[np.uint8],
     n_rest: int,
     n_settle: int,
@@ -116,19 +112,18 @@ def run_pattern(
     acc: NDArray[np.float64],
 ) -> None:
     """Rest (OFF), then the repeating ``pattern`` through the output latch; accumulate the window."""
-    u = np.zeros(4, dtype=np.uint8)
-    latch = np.zeros(4, dtype=np.uint8)
-    y = np.zeros(16, dtype=np.float64)
-    diag = np.zeros(L.N_DIAG, dtype=np.float64)
+    u = state.latch
+    y = state.cp
+    diag = state.diag
+    for e in range(4):
+        u[e] = 0
     for _ in range(n_rest):
-        plant_step(pf, shapes, table, xf, xi, rng, u, y, diag)
+        plant_step(state)
     period = pattern.shape[0]
     phase = 0
     previous = np.zeros(4, dtype=np.uint8)
     for k in range(n_settle + n_window):
-        for e in range(4):
-            u[e] = latch[e]
-        plant_step(pf, shapes, table, xf, xi, rng, u, y, diag)
+        plant_step(state)
         in_window = k >= n_settle
         for e in range(4):
             line = pattern[phase, e]
@@ -137,7 +132,7 @@ def run_pattern(
                 if line != previous[e]:
                     acc[A_SWITCH + e] += 1.0
             previous[e] = line
-            latch[e] = line
+            u[e] = line
         phase += 1
         if phase == period:
             phase = 0
@@ -149,7 +144,7 @@ def run_pattern(
             acc[A_TICKS] += 1.0
             for i in range(16):
                 acc[A_TAPS + i] += y[i]
-    keep_alive(pf, shapes, table, xf, xi, rng, pattern, acc, u, latch, y, diag, previous)
+    keep_alive(state, pattern, acc, u, y, diag, previous)
 
 
 @dataclass(frozen=True)
@@ -198,21 +193,8 @@ def evaluate_pattern(
     if not multi and (array != array[:, :1]).any():
         raise ValueError("the pattern drives edges differently; evaluate it with multi_input=True")
     phases = PhaseTicks.from_seconds(rest_s, settle_s, window_s, cfg.sample_rate_hz)
-    a = new_arrays(cfg, seed, multi)
     acc = np.zeros(N_ACC, dtype=np.float64)
-    run_pattern(
-        a.pf,
-        a.shapes,
-        a.table,
-        a.xf,
-        a.xi,
-        a.rng,
-        array,
-        phases.rest,
-        phases.settle,
-        phases.window,
-        acc,
-    )
+    run_pattern(new_plant_state(cfg, seed, multi), array, phases.rest, phases.settle, phases.window, acc)
     ticks = acc[A_TICKS]
     return WindowMeans(
         mean_cp=float(acc[A_SUM_MEAN_CP] / ticks),

@@ -1,6 +1,6 @@
 """The plant as a Python object: its preallocated arrays, reset, one step, and recorded runs.
 
-``Plant.arrays`` exposes the flat arrays the kernels take, so that a caller's own njit
+``Plant.state`` is the ``PlantState`` structure the kernels take, so that a caller's own njit
 loop (the DAQ, the batch evaluator) can call ``model.plant_step`` with no Python per tick.
 Commands given to ``step``/``run`` are those *handed to the plant* at that step: the DAQ's
 one-sample output latch is the caller's (``SimulatedDaq``, ``rt_loop.law.batch``), the 2-sample
@@ -18,18 +18,7 @@ from sim_plant import layout as L
 from sim_plant.config import N_EDGES, N_TAPS, PlantConfig
 from sim_plant.model import plant_run, plant_step
 from sim_plant.rng import normal_table, seed_word
-
-
-@dataclass
-class PlantArrays:
-    """Everything ``model.plant_step`` reads or mutates, in its argument order."""
-
-    pf: NDArray[np.float64]
-    shapes: NDArray[np.float64]
-    table: NDArray[np.float64]
-    xf: NDArray[np.float64]
-    xi: NDArray[np.int64]
-    rng: NDArray[np.uint64]
+from sim_plant.state import PlantState
 
 
 @dataclass
@@ -51,16 +40,31 @@ class PlantTrace:
         return mean
 
 
-def new_arrays(config: PlantConfig, seed: int, multi_input: bool) -> PlantArrays:
-    """Fresh arrays: the note's initial state and the generator seeded with ``seed``."""
+def new_plant_state(
+    config: PlantConfig,
+    seed: int,
+    multi_input: bool,
+    conversion: NDArray[np.float64] | None = None,
+    volts: NDArray[np.float64] | None = None,
+) -> PlantState:
+    """Fresh arrays: the note's initial state, the generator seeded with ``seed``, lines OFF.
+
+    ``conversion`` and ``volts`` are a DAQ's analog read-out (``hw_drivers.sim_daq``); a bare
+    plant has no channels.
+    """
     xf, xi = L.initial_state(config, multi_input)
-    return PlantArrays(
-        pf=L.pack_parameters(config),
-        shapes=L.pack_shapes(config),
-        table=normal_table(),
-        xf=xf,
-        xi=xi,
-        rng=np.array([seed_word(seed)], dtype=np.uint64),
+    return PlantState(
+        L.pack_parameters(config),
+        L.pack_shapes(config),
+        normal_table(),
+        xf,
+        xi,
+        np.array([seed_word(seed)], dtype=np.uint64),
+        np.zeros(N_EDGES, dtype=np.uint8),
+        np.zeros(N_TAPS, dtype=np.float64),
+        np.zeros(L.N_DIAG, dtype=np.float64),
+        conversion if conversion is not None else np.zeros((3, 0), dtype=np.float64),
+        volts if volts is not None else np.zeros(0, dtype=np.float64),
     )
 
 
@@ -89,31 +93,37 @@ class Plant:
         self.config = config if config is not None else PlantConfig()
         self.multi_input = multi_input
         self.seed = seed
-        self.arrays = new_arrays(self.config, seed, multi_input)
-        self.y = np.zeros(N_TAPS, dtype=np.float64)
-        self.diag = np.zeros(L.N_DIAG, dtype=np.float64)
-        self._u = np.zeros(N_EDGES, dtype=np.uint8)
+        self.state = new_plant_state(self.config, seed, multi_input)
+
+    @property
+    def y(self) -> NDArray[np.float64]:
+        """The 16 recorded Cp of the last sample."""
+        return self.state.cp
+
+    @property
+    def diag(self) -> NDArray[np.float64]:
+        """Diagnostics of the last sample (columns ``layout.DIAG_NAMES``)."""
+        return self.state.diag
 
     def reset(self, seed: int | None = None) -> None:
         """Back to the initial state; reseed (with the same seed unless one is given)."""
         if seed is not None:
             self.seed = seed
-        self.arrays = new_arrays(self.config, self.seed, self.multi_input)
+        self.state = new_plant_state(self.config, self.seed, self.multi_input)
 
     @property
     def steps(self) -> int:
         """Samples advanced since the last reset."""
-        return int(self.arrays.xi[L.I_STEPS])
+        return int(self.state.xi[L.I_STEPS])
 
     def step(self, u: ArrayLike = 0) -> NDArray[np.float64]:
         """Advance one sample with command(s) ``u``; return the 16 recorded Cp (a view of ``y``)."""
         commands = as_commands(
             np.broadcast_to(np.asarray(u, dtype=np.int64), (N_EDGES,))[None, :], self.multi_input
         )
-        self._u[:] = commands[0]
-        a = self.arrays
-        plant_step(a.pf, a.shapes, a.table, a.xf, a.xi, a.rng, self._u, self.y, self.diag)
-        return self.y
+        self.state.latch[:] = commands[0]
+        plant_step(self.state)
+        return self.state.cp
 
     def run(self, commands: ArrayLike) -> PlantTrace:
         """Step once per command row (n or n x 4, as handed to the plant); record everything."""
@@ -121,8 +131,7 @@ class Plant:
         n = array.shape[0]
         cp = np.empty((n, N_TAPS), dtype=np.float64)
         diag = np.empty((n, L.N_DIAG), dtype=np.float64)
-        a = self.arrays
-        plant_run(a.pf, a.shapes, a.table, a.xf, a.xi, a.rng, array, cp, diag)
+        plant_run(self.state, array, cp, diag)
         return PlantTrace(cp=cp, diag=diag)
 
     def run_unforced(self, n_samples: int) -> PlantTrace:

@@ -358,7 +358,6 @@ class LoopDaemon:
         slack = self.handle_slack_ns
         fused = self.fused
         spin_fused: Any = spin_tick
-        fa: tuple[Any, ...] = fused if fused is not None else ()
         ring = self.ring.arrays
         rh, ri, rf, rd, rl = ring.header, ring.ints, ring.floats, ring.diag, ring.lines
         record: Any = record_sample
@@ -376,7 +375,7 @@ class LoopDaemon:
                 deadline = self.t0_ns + k * period
                 self._sleep_serving(deadline, link, spin=False)
                 spin_fused(
-                    *fa, self.law_i, self.law_f, sf, si, self.job_k, self.in_window, u, deadline, times
+                    fused, self.law_i, self.law_f, sf, si, self.job_k, self.in_window, u, deadline, times
                 )
                 wake = int(times[T_WAKE])
                 done = int(times[T_DONE])
@@ -487,9 +486,8 @@ class LoopDaemon:
     def _unpaced_block(self, n: int) -> None:
         ring = self.ring.arrays
         block: Any = run_ticks
-        fused: tuple[Any, ...] = self.fused or ()
         block(
-            *fused,
+            self.fused,
             self.law_i,
             self.law_f,
             self.kstate.f,
@@ -523,7 +521,7 @@ class LoopDaemon:
         if self.fused is not None and self.replay_cmds is None:
             tick: Any = sim_tick
             tick(
-                *self.fused,
+                self.fused,
                 self.law_i,
                 self.law_f,
                 self.kstate.f,

@@ -13,27 +13,18 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from hw_drivers.fused import scratch_copies, sim_tick
+from hw_drivers.fused import sim_tick
 from hw_drivers.spin_tick import monotonic_ns
 from rt_loop.daemon.ring import SampleRing, put_sample
 from rt_loop.law import kernel
-from rt_loop.law._jit import kernel_jit
+from rt_loop.law._jit import keep_alive, kernel_jit
 from rt_loop.law.compile import OFF_LAW
+from sim_plant.state import PlantState
 
 
 @kernel_jit
 def run_ticks(
-    pf: NDArray[np.float64],
-    shapes: NDArray[np.float64],
-    table: NDArray[np.float64],
-    xf: NDArray[np.float64],
-    xi: NDArray[np.int64],
-    rng: NDArray[np.uint64],
-    latch: NDArray[np.uint8],
-    cp: NDArray[np.float64],
-    diag: NDArray[np.float64],
-    conversion: NDArray[np.float64],
-    volts: NDArray[np.float64],
+    plant: PlantState,
     law_i: NDArray[np.int32],
     law_f: NDArray[np.float64],
     sf: NDArray[np.float64],
@@ -54,28 +45,11 @@ def run_ticks(
     n: int,
 ) -> None:
     """``n`` fused ticks (h_j index ``job_k``.., loop tick ``k``..), each recorded in the ring."""
+    volts = plant.volts
+    diag = plant.diag
     for step in range(n):
         start = monotonic_ns()
-        sim_tick(
-            pf,
-            shapes,
-            table,
-            xf,
-            xi,
-            rng,
-            latch,
-            cp,
-            diag,
-            conversion,
-            volts,
-            law_i,
-            law_f,
-            sf,
-            si,
-            job_k + step,
-            in_window,
-            u,
-        )
+        sim_tick(plant, law_i, law_f, sf, si, job_k + step, in_window, u)
         done = monotonic_ns()
         put_sample(
             header,
@@ -96,17 +70,18 @@ def run_ticks(
             m_index,
             v3_index,
         )
+    keep_alive(plant, volts, diag, law_i, law_f, sf, si, u, header, ints, floats, diag_out, lines_out)
 
 
-def warm_up_run_ticks(arguments: tuple[Any, ...], n_extra: int, m_index: int, v3_index: int) -> None:
-    """Compile (or load) ``run_ticks`` on scratch copies of the plant and a scratch ring."""
-    scratch = scratch_copies(arguments)
+def warm_up_run_ticks(plant: PlantState, n_extra: int, m_index: int, v3_index: int) -> None:
+    """Compile (or load) ``run_ticks`` on a scratch copy of the plant and a scratch ring."""
+    scratch = plant.scratch_copy()
     state = kernel.new_state()
     u = np.zeros(4, dtype=np.uint8)
     ring = SampleRing(n_extra, capacity=4).arrays
     tick: Any = run_ticks
     tick(
-        *scratch,
+        scratch,
         OFF_LAW.law_i,
         OFF_LAW.law_f,
         state.f,

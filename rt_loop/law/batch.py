@@ -31,7 +31,8 @@ from sim_plant import layout as PL
 from sim_plant.config import N_EDGES, N_TAPS, PlantConfig
 from sim_plant.energetics import energetics
 from sim_plant.model import plant_step
-from sim_plant.plant import Plant, new_arrays
+from sim_plant.plant import Plant, new_plant_state
+from sim_plant.state import PlantState
 
 BATCH_CALIBRATION_HASH = "identity-cp"
 """Batch mode feeds the plant's Cp to the kernel unchanged (scale 1, bias 0)."""
@@ -129,12 +130,7 @@ def _record(
 
 @kernel_jit
 def _evaluate(
-    pf: NDArray[np.float64],
-    shapes: NDArray[np.float64],
-    table: NDArray[np.float64],
-    xf: NDArray[np.float64],
-    xi: NDArray[np.int64],
-    rng: NDArray[np.uint64],
+    plant: PlantState,
     law_i: NDArray[np.int32],
     law_f: NDArray[np.float64],
     off_i: NDArray[np.int32],
@@ -154,20 +150,20 @@ def _evaluate(
 
     Sample n is recorded at row n - trace_first of the trace arrays when that row exists.
     """
-    latch = np.zeros(4, dtype=np.uint8)
+    latch = plant.latch
+    y = plant.cp
+    diag = plant.diag
     u_out = np.zeros(4, dtype=np.uint8)
-    y = np.zeros(16, dtype=np.float64)
-    diag = np.zeros(PL.N_DIAG, dtype=np.float64)
     n = 0
     for k in range(n_rest):
-        plant_step(pf, shapes, table, xf, xi, rng, latch, y, diag)
+        plant_step(plant)
         tick(off_i, off_f, kf, ki, y, k, False, u_out)
         for e in range(4):
             latch[e] = u_out[e]
         _record(n - trace_first, y, u_out, diag, cp_trace, line_trace, diag_trace)
         n += 1
     for k in range(n_settle + n_window):
-        plant_step(pf, shapes, table, xf, xi, rng, latch, y, diag)
+        plant_step(plant)
         in_window = k >= n_settle
         tick(law_i, law_f, kf, ki, y, k, in_window, u_out)
         for e in range(4):
@@ -183,7 +179,7 @@ def _evaluate(
     while stops < MAX_STOP_TICKS:
         if latch[0] == 0 and latch[1] == 0 and latch[2] == 0 and latch[3] == 0:
             break
-        plant_step(pf, shapes, table, xf, xi, rng, latch, y, diag)
+        plant_step(plant)
         tick(off_i, off_f, kf, ki, y, k, False, u_out)
         for e in range(4):
             latch[e] = u_out[e]
@@ -193,12 +189,7 @@ def _evaluate(
         stops += 1
     bacc[B_STOP_TICKS] = stops
     keep_alive(
-        pf,
-        shapes,
-        table,
-        xf,
-        xi,
-        rng,
+        plant,
         law_i,
         law_f,
         off_i,
@@ -228,7 +219,7 @@ def _run(
 ) -> tuple[NDArray[np.float64], WindowStats, BatchTrace | None, int, int, float]:
     phases = PhaseTicks.from_seconds(rest_s, settle_s, window_s, config.sample_rate_hz)
     n_rest, n_settle, n_window = phases.rest, phases.settle, phases.window
-    arrays = new_arrays(config, seed, law.n_outputs == N_EDGES)
+    plant = new_plant_state(config, seed, law.n_outputs == N_EDGES)
     state = new_state()
     bacc = np.zeros(N_BACC, dtype=np.float64)
     n_total = n_rest + n_settle + n_window + MAX_STOP_TICKS if record_trace else 0
@@ -245,12 +236,7 @@ def _run(
     diag_trace = np.zeros((n_total, PL.N_DIAG), dtype=np.float64)
     started = time.perf_counter()
     _evaluate(
-        arrays.pf,
-        arrays.shapes,
-        arrays.table,
-        arrays.xf,
-        arrays.xi,
-        arrays.rng,
+        plant,
         law.law_i,
         law.law_f,
         OFF_LAW.law_i,

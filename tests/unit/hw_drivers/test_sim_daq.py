@@ -160,16 +160,17 @@ def test___reset___replays_the_same_samples() -> None:
 
 
 @numba.njit(cache=False)
-def _fused(pf, shapes, table, xf, xi, rng, latch, cp, diag, conversion, volts, law_i, law_f, kf, ki, n):
+def _fused(plant, law_i, law_f, kf, ki, n):
     u = np.zeros(4, dtype=np.uint8)
+    latch = plant.latch
     for k in range(n):
-        simulated_read(pf, shapes, table, xf, xi, rng, latch, cp, diag, conversion, volts)
-        tick(law_i, law_f, kf, ki, volts, k, False, u)
+        simulated_read(plant)
+        tick(law_i, law_f, kf, ki, plant.volts, k, False, u)
         for e in range(4):
             latch[e] = 1 if k % 6 < 2 else 0
 
 
-def test___fused_arguments___run_the_same_plant_inside_numba() -> None:
+def test___fused_state___runs_the_same_plant_inside_numba() -> None:
     python_side = SimulatedDaq(seed=6)
     python_side.start()
     volts = np.zeros(16)
@@ -178,27 +179,8 @@ def test___fused_arguments___run_the_same_plant_inside_numba() -> None:
         python_side.write(_pattern(k))
     fused = SimulatedDaq(seed=6)
     fused.start()
-    f = fused.fused_arguments()
-    a = f.arrays
-    state = new_state()
     out = np.zeros(16)
-    _fused(
-        a.pf,
-        a.shapes,
-        a.table,
-        a.xf,
-        a.xi,
-        a.rng,
-        f.latch,
-        f.cp,
-        f.diag,
-        f.conversion,
-        out,
-        OFF_LAW.law_i,
-        OFF_LAW.law_f,
-        state.f,
-        state.i,
-        300,
-    )
+    state = new_state()
+    _fused(fused.fused_state(out), OFF_LAW.law_i, OFF_LAW.law_f, state.f, state.i, 300)
     np.testing.assert_array_equal(out, volts)
     np.testing.assert_array_equal(fused.cp, python_side.cp)

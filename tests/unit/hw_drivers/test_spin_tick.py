@@ -53,7 +53,7 @@ class Rig:
 
     def snapshot(self) -> list[bytes]:
         """Every array the tick mutates, as raw bytes (bit-exact, NaN included)."""
-        return [a.tobytes() for a in (*self.arguments, self.state.f, self.state.i, self.u)]
+        return [a.tobytes() for a in (*self.arguments.arrays, self.state.f, self.state.i, self.u)]
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -82,7 +82,7 @@ def test___spin_tick___is_bit_identical_to_sim_tick(spec: LawSpec) -> None:
     for k in range(TICKS):
         in_window = k >= TICKS // 3
         fused(
-            *reference.arguments,
+            reference.arguments,
             law.law_i,
             law.law_f,
             reference.state.f,
@@ -94,7 +94,7 @@ def test___spin_tick___is_bit_identical_to_sim_tick(spec: LawSpec) -> None:
         # alternate the prefetch-and-spin path (deadline 2 us ahead) and the late path
         deadline = time.perf_counter_ns() + (2000 if k % 2 else -1)
         spin(
-            *spun.arguments,
+            spun.arguments,
             law.law_i,
             law.law_f,
             spun.state.f,
@@ -122,7 +122,7 @@ def test___entered_early___wakes_at_or_after_the_deadline() -> None:
     times = new_times()
     for k in range(20):
         deadline = time.perf_counter_ns() + 300_000
-        spin(*rig.arguments, law.law_i, law.law_f, rig.state.f, rig.state.i, k, True, rig.u, deadline, times)
+        spin(rig.arguments, law.law_i, law.law_f, rig.state.f, rig.state.i, k, True, rig.u, deadline, times)
         after = time.perf_counter_ns()
         assert deadline <= times[T_WAKE] <= times[T_DONE] <= after
 
@@ -134,7 +134,7 @@ def test___entered_late___ticks_at_once_with_wake_at_entry() -> None:
     for k in range(20):
         before = time.perf_counter_ns()
         deadline = before - 1_000_000
-        spin(*rig.arguments, law.law_i, law.law_f, rig.state.f, rig.state.i, k, True, rig.u, deadline, times)
+        spin(rig.arguments, law.law_i, law.law_f, rig.state.f, rig.state.i, k, True, rig.u, deadline, times)
         after = time.perf_counter_ns()
         assert before <= times[T_WAKE] <= times[T_DONE] <= after
 
@@ -145,7 +145,7 @@ def test___short_times_array___is_rejected_before_anything_changes() -> None:
     before = rig.snapshot()
     with pytest.raises(ValueError, match="times must be int64"):
         spin(
-            *rig.arguments,
+            rig.arguments,
             law.law_i,
             law.law_f,
             rig.state.f,
@@ -175,8 +175,7 @@ NRT_SCRIPT = textwrap.dedent(
     def driver(a, law_i, law_f, f, i, u, times, n, ahead_ns):
         for k in range(n):
             deadline = monotonic_ns() + ahead_ns
-            spin_tick(a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8], a[9], a[10],
-                      law_i, law_f, f, i, k, True, u, deadline, times)
+            spin_tick(a, law_i, law_f, f, i, k, True, u, deadline, times)
 
     daq = SimulatedDaq(RigConfig.model_validate({}), seed=5)
     daq.start()
@@ -218,10 +217,10 @@ def test___per_call_from_python___allocated_blocks_stay_flat() -> None:
     times = new_times()
     a, law_i, law_f, f, i, u = rig.arguments, law.law_i, law.law_f, rig.state.f, rig.state.i, rig.u
     for k in range(2000):
-        spin(*a, law_i, law_f, f, i, k, True, u, -1, times)
+        spin(a, law_i, law_f, f, i, k, True, u, -1, times)
     before = sys.getallocatedblocks()
     for k in range(50_000):
-        spin(*a, law_i, law_f, f, i, k, True, u, -1, times)
+        spin(a, law_i, law_f, f, i, k, True, u, -1, times)
     after = sys.getallocatedblocks()
     assert after - before < 50, (before, after)
 

@@ -94,7 +94,7 @@ def test___single_and_multiple_input___agree_for_equal_commands() -> None:
 
 def test___initial_state___is_the_notes() -> None:
     plant = Plant()
-    xf = plant.arrays.xf
+    xf = plant.state.xf
     assert xf[L.X_P0] == 4.0 and xf[L.X_AR] == 1.0 and xf[L.X_AI] == 0.0
     for e in range(4):
         assert xf[L.X_EDGES + e * L.EDGE_STRIDE + L.E_PL] == 4.0
@@ -152,21 +152,19 @@ NRT_SCRIPT = textwrap.dedent(
     from sim_plant.plant import Plant
 
     @numba.njit
-    def driver(pf, shapes, table, xf, xi, rng, u, y, diag, n):
+    def driver(state, n):
+        u = state.latch
         for k in range(n):
             u[0] = 1 if k % 6 < 2 else 0
-            plant_step(pf, shapes, table, xf, xi, rng, u, y, diag)
+            plant_step(state)
 
     for multi in (False, True):
-        a = Plant(seed=0, multi_input=multi).arrays
-        u = np.zeros(4, dtype=np.uint8)
-        y = np.zeros(16)
-        diag = np.zeros(L.N_DIAG)
-        driver(a.pf, a.shapes, a.table, a.xf, a.xi, a.rng, u, y, diag, 10)
+        state = Plant(seed=0, multi_input=multi).state
+        driver(state, 10)
         counts = []
         for n in (10, 50_000):
             before = rtsys.get_allocation_stats()
-            driver(a.pf, a.shapes, a.table, a.xf, a.xi, a.rng, u, y, diag, n)
+            driver(state, n)
             after = rtsys.get_allocation_stats()
             counts.append(after.alloc - before.alloc)
         print(counts[0], counts[1])
@@ -202,7 +200,7 @@ ASM_SCRIPT = textwrap.dedent(
 
 
 def test___plant_step___keeps_no_reference_counting_per_call(tmp_path: Path) -> None:
-    """keep_alive lets numba prune every incref/decref of the 9 array arguments (~55 ns a step)."""
+    """keep_alive lets numba prune every incref/decref of the structure and its 9 arrays (~55 ns a step)."""
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path), "PYTHONPATH": str(ROOT)}
     done = subprocess.run(
         [sys.executable, "-c", ASM_SCRIPT], env=env, cwd=ROOT, capture_output=True, text=True, timeout=240

@@ -8,7 +8,7 @@ from typing import Any
 import numba
 import numpy as np
 
-from hw_drivers.fused import fused_arguments, scratch_copies, sim_tick
+from hw_drivers.fused import fused_arguments, sim_tick
 from hw_drivers.sim_daq import SimulatedDaq
 from hw_drivers.spin_tick import spin_tick
 from rt_loop.law import kernel
@@ -21,16 +21,17 @@ def _signatures() -> dict[str, int]:
     return {name: len(function.signatures) for name, function in KERNELS.items()}
 
 
-def test___scratch_copies___keep_each_arguments_numba_type() -> None:
+def test___scratch_copy___keeps_the_numba_type_and_shares_no_array() -> None:
     daq = SimulatedDaq(RIG, seed=1)
     daq.start()
-    arguments = fused_arguments(daq, np.zeros(16))
-    assert arguments is not None
-    assert any(not a.flags.writeable for a in arguments), "the plant's normal table is read-only"
-    copies = scratch_copies(arguments)
+    plant = fused_arguments(daq, np.zeros(16))
+    assert plant is not None
+    assert any(not a.flags.writeable for a in plant.arrays), "the plant's normal table is read-only"
+    copy = plant.scratch_copy()
     typeof: Any = numba.typeof
-    assert [typeof(a) for a in copies] == [typeof(a) for a in arguments]
-    assert all(c is not a and np.array_equal(c, a) for c, a in zip(copies, arguments, strict=True))
+    assert typeof(copy) == typeof(plant)
+    assert [typeof(a) for a in copy.arrays] == [typeof(a) for a in plant.arrays]
+    assert all(c is not a and np.array_equal(c, a) for c, a in zip(copy.arrays, plant.arrays, strict=True))
 
 
 def test___paced_loop_on_the_simulated_plant___compiles_nothing_after_start(tmp_path: Path) -> None:

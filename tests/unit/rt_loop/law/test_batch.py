@@ -140,7 +140,7 @@ NRT_SCRIPT = textwrap.dedent(
     from rt_loop.law.compile import OFF_LAW, compile_law
     from rt_loop.law.kernel import new_state
     from sim_plant import layout as PL
-    from sim_plant.plant import new_arrays
+    from sim_plant.plant import new_plant_state
     from sim_plant.config import PlantConfig
 
     numba.njit(lambda: np.zeros(1))()  # initialise the NRT (stats on) before the first reading
@@ -148,12 +148,11 @@ NRT_SCRIPT = textwrap.dedent(
     empty = (np.zeros((0, 16)), np.zeros((0, 4), np.uint8), np.zeros((0, PL.N_DIAG)))
 
     def run(n):
-        a = new_arrays(PlantConfig(), 0, False)
+        a = new_plant_state(PlantConfig(), 0, False)
         s = new_state()
         acc = np.zeros(4)
         before = rtsys.get_allocation_stats()
-        _evaluate(a.pf, a.shapes, a.table, a.xf, a.xi, a.rng, law.law_i, law.law_f, OFF_LAW.law_i,
-                  OFF_LAW.law_f, s.f, s.i, n, n, n, acc, *empty, 0)
+        _evaluate(a, law.law_i, law.law_f, OFF_LAW.law_i, OFF_LAW.law_f, s.f, s.i, n, n, n, acc, *empty, 0)
         after = rtsys.get_allocation_stats()
         return after.alloc - before.alloc
 
