@@ -184,3 +184,28 @@ def test___fused_state___runs_the_same_plant_inside_numba() -> None:
     _fused(fused.fused_state(out), OFF_LAW.law_i, OFF_LAW.law_f, state.f, state.i, 300)
     np.testing.assert_array_equal(out, volts)
     np.testing.assert_array_equal(fused.cp, python_side.cp)
+
+
+def test___read_into_a_longer_or_strided_buffer___gives_the_same_volts() -> None:
+    rig = _rig()
+    exact, longer, strided = (SimulatedDaq(rig, seed=8) for _ in range(3))
+    n = rig.n_analog
+    buffers = (np.zeros(n), np.full(n + 5, 7.0), np.zeros(2 * n)[::2])
+    for daq in (exact, longer, strided):
+        daq.start()
+    for k in range(50):
+        for daq, buffer in zip((exact, longer, strided), buffers, strict=True):
+            daq.read_into(buffer)
+            daq.write(_pattern(k))
+        assert buffers[0].tobytes() == buffers[1][:n].tobytes() == buffers[2].tobytes()
+    assert (buffers[1][n:] == 7.0).all(), "channels past the rig's are left alone"
+
+
+def test___fused_state___refuses_a_volts_buffer_of_the_wrong_shape() -> None:
+    daq = SimulatedDaq(_rig(), seed=1)
+    with pytest.raises(ValueError, match=r"volts buffer is float64\[16\]; give float64\[19\]"):
+        daq.fused_state(np.zeros(16))
+    with pytest.raises(ValueError, match=r"volts buffer is float32\[19\]"):
+        daq.fused_state(np.zeros(19, dtype=np.float32))
+    plant = daq.fused_state(np.zeros(19))
+    assert plant.latch is daq.latched_lines and plant.cp is daq.cp and plant.diag is daq.diag
