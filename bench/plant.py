@@ -11,11 +11,13 @@ The plant's arrays travel as one ``sim_plant.PlantState``; ``*_before`` figures 
 form (eleven arrays per call, bench/_plant_before.py) in the same run, interleaved, and
 ``*_ratio_vs_before`` is after / before (below 1: the structure is cheaper):
 sim_tick_call_ns and spin_tick_call_ns (one call from Python, back to back, deadline past),
-spin_tick_paced_call_p50_us / _p99_us (the call's wall time after a 400 us sleep, as the
-paced loop pays it with cold caches), run_ticks_ns_per_tick (the unpaced loop's numba block,
-4096 ticks a call) and evaluate_ns_per_tick (``rt_loop.law.batch._evaluate``, 11.5 s timeline).
+spin_tick_paced_call_* (wall time of a call entered late after a sleep: cold caches),
+spin_tick_paced_compute_* (done - wake of a call entered 100 us early, as the loop does),
+``*_entry`` the same through ``spin_tick_entry`` (the compiled entry the paced loop calls),
+run_ticks_ns_per_tick (the unpaced loop's numba block, 4096 ticks a call) and
+evaluate_ns_per_tick (``rt_loop.law.batch._evaluate``, 11.5 s timeline).
 
-    python bench/plant.py [--repeats 5] [--steps 200000] [--paced-ticks 4000]
+    python bench/plant.py [--repeats 5] [--steps 200000] [--paced-ticks 8000]
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ from bench import _plant_before as before
 from bench._laws import law_a
 from hw_drivers.fused import sim_tick
 from hw_drivers.sim_daq import SimulatedDaq
-from hw_drivers.spin_tick import new_times, spin_tick
+from hw_drivers.spin_tick import T_DONE, T_WAKE, new_times, spin_tick, spin_tick_entry, warm_up_spin_tick
 from protocol.law import OPCODE, LawSpec
 from protocol.timeline import PhaseTicks
 from rt_loop.daemon.ring import SampleRing
@@ -85,7 +87,8 @@ def _drive_before(pf, shapes, table, xf, xi, rng, u, y, diag, n):
 
 
 def interleaved_best(calls: dict[str, Callable[[], object]], rounds: int) -> dict[str, float]:
-    """Best wall time (ns) of each call over ``rounds`` rounds, the calls taking turns (same load)."""
+    """Best time (ns, the thread's CPU time: robust to a loaded machine) of each call over ``rounds``
+    rounds, the calls taking turns."""
     for call in calls.values():
         call()
     best = dict.fromkeys(calls, np.inf)
@@ -127,6 +130,8 @@ def call_ns(calls_per_round: int, rounds: int) -> dict[str, float]:
     spin: Any = spin_tick
     tick_before: Any = before.sim_tick_before
     spin_before: Any = before.spin_tick_before
+    warm_up_spin_tick(new)
+    entry: Any = spin_tick_entry(new)
 
     def repeat(call: Callable[[], object]) -> Callable[[], None]:
         def run() -> None:
@@ -141,33 +146,50 @@ def call_ns(calls_per_round: int, rounds: int) -> dict[str, float]:
             "sim_tick_before": repeat(lambda: tick_before(*old, li, lf, sf, si, 0, True, u)),
             "spin_tick": repeat(lambda: spin(new, li, lf, sf, si, 0, True, u, 0, times)),
             "spin_tick_before": repeat(lambda: spin_before(*old, li, lf, sf, si, 0, True, u, 0, times)),
+            "spin_tick_entry": repeat(lambda: entry(new, li, lf, sf, si, 0, True, u, 0, times)),
         },
         rounds,
     )
     return {name: value / calls_per_round for name, value in best.items()}
 
 
-def paced_call_us(ticks: int, blocks: int = 8) -> dict[str, tuple[float, float]]:
-    """p50/p99 wall time (us) of a ``spin_tick`` call 400 us after the last (cold caches), per form."""
+def paced_us(ticks: int) -> dict[str, dict[str, tuple[float, float]]]:
+    """p50/p99 (us) of a paced ``spin_tick`` per form, the forms alternating tick by tick (same load).
+
+    Each tick sleeps to 100 us before a deadline 500 us after the last (the loop's margin, cold
+    caches): ``call`` is the wall time of a call entered late (no spin: the dispatch plus the
+    tick, what a late tick costs); ``compute`` is done - wake of a call entered before its
+    deadline (prefetch and spin, then the tick: what the loop's lateness depends on).
+    """
     new, old_state, law, ks, u, times = _fused()
     old = before.arguments(old_state)
     li, lf, sf, si = law.law_i, law.law_f, ks.f, ks.i
     spin: Any = spin_tick
     spin_before: Any = before.spin_tick_before
-    forms: dict[str, Callable[[], None]] = {
-        "after": lambda: spin(new, li, lf, sf, si, 0, True, u, 0, times),
-        "before": lambda: spin_before(*old, li, lf, sf, si, 0, True, u, 0, times),
+    warm_up_spin_tick(new)
+    entry: Any = spin_tick_entry(new)
+    forms: dict[str, Callable[[int], None]] = {
+        "after": lambda deadline: spin(new, li, lf, sf, si, 0, True, u, deadline, times),
+        "entry": lambda deadline: entry(new, li, lf, sf, si, 0, True, u, deadline, times),
+        "before": lambda deadline: spin_before(*old, li, lf, sf, si, 0, True, u, deadline, times),
     }
-    samples: dict[str, list[float]] = {name: [] for name in forms}
-    per_block = max(1, ticks // blocks)
-    for _ in range(blocks):
+    samples: dict[str, dict[str, list[float]]] = {name: {"call": [], "compute": []} for name in forms}
+    deadline = time.perf_counter_ns()
+    for k in range(ticks):
         for name, call in forms.items():
-            for _ in range(per_block):
-                time.sleep(400e-6)
+            deadline += 500_000
+            time.sleep(max(0.0, (deadline - 100_000 - time.perf_counter_ns()) / 1e9))
+            if k % 2:
                 start = time.perf_counter_ns()
-                call()
-                samples[name].append((time.perf_counter_ns() - start) / 1e3)
-    return {name: (float(np.percentile(v, 50)), float(np.percentile(v, 99))) for name, v in samples.items()}
+                call(0)
+                samples[name]["call"].append((time.perf_counter_ns() - start) / 1e3)
+            else:
+                call(deadline)
+                samples[name]["compute"].append((times[T_DONE] - times[T_WAKE]) / 1e3)
+    return {
+        name: {kind: (float(np.percentile(v, 50)), float(np.percentile(v, 99))) for kind, v in kinds.items()}
+        for name, kinds in samples.items()
+    }
 
 
 def block_ns_per_tick(repeats: int) -> tuple[float, float]:
@@ -227,7 +249,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--steps", type=int, default=200_000)
-    parser.add_argument("--paced-ticks", type=int, default=4000)
+    parser.add_argument("--paced-ticks", type=int, default=8000)
     args = parser.parse_args()
     simff = compile_law(SIMFF)
     law = compile_law(law_a())
@@ -258,12 +280,18 @@ def main() -> None:
         print(f"{name}_call_ns: {calls[name]:.0f}")
         print(f"{name}_call_ns_before: {calls[name + '_before']:.0f}")
         print(f"{name}_call_ratio_vs_before: {calls[name] / calls[name + '_before']:.3f}")
-    paced = paced_call_us(args.paced_ticks)
-    for i, quantile in enumerate(("p50", "p99")):
-        print(f"spin_tick_paced_call_{quantile}_us: {paced['after'][i]:.2f}")
-        print(f"spin_tick_paced_call_{quantile}_us_before: {paced['before'][i]:.2f}")
-        ratio = paced["after"][i] / paced["before"][i]
-        print(f"spin_tick_paced_call_{quantile}_ratio_vs_before: {ratio:.3f}")
+    print(f"spin_tick_entry_call_ns: {calls['spin_tick_entry']:.0f}")
+    print(f"spin_tick_entry_call_ratio_vs_before: {calls['spin_tick_entry'] / calls['spin_tick_before']:.3f}")
+    paced = paced_us(args.paced_ticks)
+    for kind in ("call", "compute"):
+        for i, quantile in enumerate(("p50", "p99")):
+            after_us, before_us = paced["after"][kind][i], paced["before"][kind][i]
+            entry_us = paced["entry"][kind][i]
+            print(f"spin_tick_paced_{kind}_{quantile}_us: {after_us:.2f}")
+            print(f"spin_tick_paced_{kind}_{quantile}_us_entry: {entry_us:.2f}")
+            print(f"spin_tick_paced_{kind}_{quantile}_us_before: {before_us:.2f}")
+            print(f"spin_tick_paced_{kind}_{quantile}_ratio_vs_before: {after_us / before_us:.3f}")
+            print(f"spin_tick_paced_{kind}_{quantile}_entry_ratio_vs_before: {entry_us / before_us:.3f}")
     block, block_before = block_ns_per_tick(4 * args.repeats)
     print(f"run_ticks_ns_per_tick: {block:.0f}")
     print(f"run_ticks_ns_per_tick_before: {block_before:.0f}")

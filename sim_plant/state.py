@@ -114,6 +114,7 @@ class PlantState(structref.StructRefProxy):
     replaced, so reading ``state.xf`` from Python is a plain attribute read.
     """
 
+    __slots__ = ("_arrays",)
     _arrays: tuple[NDArray[Any], ...]
 
     def __new__(cls, *values: NDArray[Any]) -> PlantState:
@@ -203,5 +204,8 @@ class PlantState(structref.StructRefProxy):
 
 
 _define_boxing(PlantStateType, PlantState)
+# Every PlantState has this one type: a class attribute instead of the base's property saves
+# numba's dispatcher a Python-level property call per call (measurable on the paced tick).
+PlantState._numba_type_ = PLANT_STATE_TYPE  # type: ignore[method-assign]
 
 __all__ = ["FIELDS", "FIELD_NAMES", "PLANT_STATE_TYPE", "PlantState", "PlantStateType"]

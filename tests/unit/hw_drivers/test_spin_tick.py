@@ -16,7 +16,15 @@ import pytest
 from bench._laws import law_a, law_b
 from hw_drivers.fused import fused_arguments, sim_tick, warm_up_fused
 from hw_drivers.sim_daq import SimulatedDaq
-from hw_drivers.spin_tick import T_DONE, T_WAKE, monotonic_ns, new_times, spin_tick, warm_up_spin_tick
+from hw_drivers.spin_tick import (
+    T_DONE,
+    T_WAKE,
+    monotonic_ns,
+    new_times,
+    spin_tick,
+    spin_tick_entry,
+    warm_up_spin_tick,
+)
 from protocol.law import LawSpec
 from protocol.rig import RigConfig
 from rt_loop.law import kernel
@@ -261,3 +269,22 @@ def test___spin_tick___loads_from_the_disk_cache_in_a_new_process() -> None:
         rows.append(list(map(int, done.stdout.split())))
     hits, misses, clock_ok = rows[1]
     assert (hits, misses, clock_ok) == (1, 0, 1), rows
+
+
+def test___spin_tick_entry___is_the_compiled_tick_and_bit_identical_to_the_dispatcher() -> None:
+    law = compile_law(law_a())
+    dispatched, entered = Rig(12), Rig(12)
+    entry: Any = spin_tick_entry(entered.arguments)
+    assert entry is not spin_tick and callable(entry), "warm-up compiled the loop's specialization"
+    times = new_times()
+    for k in range(500):
+        deadline = time.perf_counter_ns() + (2000 if k % 2 else -1)
+        for rig, call in ((dispatched, spin), (entered, entry)):
+            state = rig.state
+            call(rig.arguments, law.law_i, law.law_f, state.f, state.i, k, k > 100, rig.u, deadline, times)
+    assert dispatched.snapshot() == entered.snapshot()
+    assert kernel.window_stats(dispatched.state) == kernel.window_stats(entered.state)
+
+
+def test___spin_tick_entry___without_a_fused_plant___is_the_dispatcher() -> None:
+    assert spin_tick_entry(None) is spin_tick
