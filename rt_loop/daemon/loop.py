@@ -31,7 +31,7 @@ import structlog
 
 from hw_drivers.base import DaqBackend, DaqError
 from hw_drivers.fused import fused_arguments, sim_tick, warm_up_fused
-from hw_drivers.spin_tick import T_DONE, T_WAKE, new_times, spin_tick, warm_up_spin_tick
+from hw_drivers.spin_tick import T_DONE, T_WAKE, new_times, spin_tick_entry, warm_up_spin_tick
 from protocol import codec
 from protocol.constants import GUARD_MIN_TICKS, N_SENSORS
 from protocol.errors import ErrorCode
@@ -371,8 +371,7 @@ class LoopDaemon:
         assert link is not None
         slack = self.handle_slack_ns
         fused = self.fused
-        spin_fused: Any = spin_tick
-        fa: tuple[Any, ...] = fused if fused is not None else ()
+        spin_fused: Any = spin_tick_entry(fused)
         ring = self.ring.arrays
         rh, ri, rf, rd, rl = ring.header, ring.ints, ring.floats, ring.diag, ring.lines
         record: Any = record_sample
@@ -390,7 +389,7 @@ class LoopDaemon:
                 deadline = self.t0_ns + k * period
                 self._sleep_serving(deadline, link, spin=False)
                 spin_fused(
-                    *fa, self.law_i, self.law_f, sf, si, self.job_k, self.in_window, u, deadline, times
+                    fused, self.law_i, self.law_f, sf, si, self.job_k, self.in_window, u, deadline, times
                 )
                 wake = int(times[T_WAKE])
                 done = int(times[T_DONE])
@@ -503,9 +502,8 @@ class LoopDaemon:
     def _unpaced_block(self, n: int) -> None:
         ring = self.ring.arrays
         block: Any = run_ticks
-        fused: tuple[Any, ...] = self.fused or ()
         block(
-            *fused,
+            self.fused,
             self.law_i,
             self.law_f,
             self.kstate.f,
@@ -538,7 +536,7 @@ class LoopDaemon:
         if self.fused is not None and self.replay_cmds is None:
             tick: Any = sim_tick
             tick(
-                *self.fused,
+                self.fused,
                 self.law_i,
                 self.law_f,
                 self.kstate.f,
