@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import struct
+from typing import Any
 
 import numpy as np
 import pytest
@@ -24,8 +25,9 @@ def _pair() -> tuple[Link, Link]:
     return Link(a_read, a_write), Link(b_read, b_write)
 
 
-def _drain(receiver: Link, sender: Link, want: int) -> list[dict[str, object] | bytes]:
-    frames: list[dict[str, object] | bytes] = []
+def _drain(receiver: Link, sender: Link, want: int) -> list[Any]:
+    """The next ``want`` frames (maps, or binary bodies as bytes)."""
+    frames: list[Any] = []
     for _ in range(100_000):
         sender.flush()
         frame = receiver.receive()
@@ -122,7 +124,7 @@ def test___jobs___survive_the_link_exactly(tmp_path: object) -> None:
     finally:
         loop.close()
         companion.close()
-    assert [f["kind"] for f in frames[1::2]] == ["lease"] * 3  # type: ignore[index]
+    assert [f["kind"] for f in frames[1::2]] == ["lease"] * 3
     for seq, (job, frame) in enumerate(zip(jobs, frames[0::2], strict=True), start=7):
         assert isinstance(frame, bytes) and is_enqueue(frame)
         back = unpack_enqueue(frame)
