@@ -6,8 +6,12 @@ Run: python bench/loop.py --seconds S
 2. loop: ``python -m rt_loop loop --daq sim`` paced at 2 kHz for S seconds, evaluating the
    30-instruction law (a) back to back (queue kept two deep), each ``evaluate`` timed to its
    ``accepted`` and followed by a ``heartbeat`` round trip (the same path with next to no
-   handling); the loop's own histograms (every tick, every state) come back in ``status``,
-   with the longest operation of the tick thread besides the tick (``tick_thread_longest_op_us``);
+   handling); then, for S more seconds behind one long-running evaluation, ``evaluate`` ->
+   ``accepted`` of queued evaluations (aborted after) after seeded idle gaps, interleaved with
+   the same pattern against a bare ZeroMQ ROUTER echo process placed and prioritised like the
+   companion (``echo_rtt_*``: this VM's floor for any such round trip); the loop's own
+   histograms (every tick, every state) come back in ``status``, with the longest operation of
+   the tick thread besides the tick (``tick_thread_longest_op_us``);
 3. the same loop run again with a second process polling ``status`` at 200/s
    (``status_poll_*``), against the window misses of run 2 (``no_poll_missed_per_1e6_ticks``).
 A busy process pinned to the other CPU loads the machine during both phases, so the floor and
@@ -28,11 +32,13 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import numpy as np
+import zmq
 
 from bench._laws import law_a
 from learner.client import LoopClient
 from protocol import codec
-from protocol.messages import Evaluate
+from protocol.law import LawSpec
+from protocol.messages import Abort, Evaluate, HeartbeatRequest
 from rt_loop.daemon.realtime import apply_realtime, default_cpu, drop_realtime
 from rt_loop.daemon.timing import run_floor, sleep_until, wait_until
 from rt_loop.law.compile import compile_law
@@ -58,6 +64,39 @@ while True:
     next_at += period
     time.sleep(max(0.0, next_at - time.monotonic()))
 """
+ECHO_SERVER = """
+import os, sys, zmq
+cpus, priority, io_priority = {int(c) for c in sys.argv[1].split(",")}, int(sys.argv[2]), int(sys.argv[3])
+os.sched_setaffinity(0, cpus)
+fifo = 0
+if priority > 0:
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        fifo = 1
+    except OSError:
+        pass
+context = zmq.Context()
+if fifo:
+    context.set(zmq.THREAD_SCHED_POLICY, os.SCHED_FIFO)
+    context.set(zmq.THREAD_PRIORITY, io_priority)
+socket = context.socket(zmq.ROUTER)
+socket.setsockopt(zmq.LINGER, 0)
+socket.setsockopt(zmq.ROUTER_MANDATORY, 1)
+socket.bind("tcp://127.0.0.1:*")
+print(socket.getsockopt_string(zmq.LAST_ENDPOINT), fifo, flush=True)
+poller = zmq.Poller()
+poller.register(socket, zmq.POLLIN)
+while True:
+    if poller.poll(20):
+        while True:
+            try:
+                frames = socket.recv_multipart(zmq.NOBLOCK)
+            except zmq.Again:
+                break
+            socket.send_multipart(frames, zmq.NOBLOCK)
+"""
+ACCEPT_GAP_MS = (2.0, 30.0)
+"""Idle gaps before each accept (and echo) cycle of the accept phase: uniform, seeded."""
 
 
 def _figure(name: str, value: float | int) -> None:
@@ -187,6 +226,85 @@ def _client_realtime(priority: int) -> bool:
     return True
 
 
+def _companion_priorities(settings: list[str] | None) -> tuple[int, int]:
+    """The companion's SCHED_FIFO priorities (``rt_loop.daemon.spawn``, ``companion``): main, I/O thread."""
+    loop_priority = 80
+    for setting in settings or []:
+        key, _, value = setting.partition("=")
+        if key.strip() == "rt_priority":
+            loop_priority = int(value)
+    main = max(1, loop_priority - 20)
+    return main, min(main + 1, max(loop_priority, main))
+
+
+def start_echo(cpu: int | None, priorities: tuple[int, int]) -> tuple[subprocess.Popen[str], str, bool]:
+    """A bare ROUTER echo process placed and prioritised like the companion (main and I/O thread)."""
+    cpus = sorted(os.sched_getaffinity(0))
+    others = [c for c in cpus if c != cpu] or cpus
+    main, io = priorities
+    process = subprocess.Popen(
+        [sys.executable, "-c", ECHO_SERVER, ",".join(map(str, others)), str(main), str(io)],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    assert process.stdout is not None
+    line = process.stdout.readline().split()
+    if len(line) != 2:
+        process.kill()
+        raise SystemExit(f"the echo server did not start (exit {process.wait()})")
+    return process, line[0], line[1] == "1"
+
+
+def _echo_round_trip(socket: zmq.Socket[Any], payload: bytes) -> float:
+    """One DEALER -> ROUTER echo round trip of ``payload``, in ms."""
+    start = time.perf_counter()
+    socket.send(payload)
+    if not socket.poll(5000):
+        raise SystemExit("the echo server did not answer within 5 s")
+    socket.recv()
+    return (time.perf_counter() - start) * 1e3
+
+
+def accept_phase(
+    client: LoopClient, echo_endpoint: str, seconds: float, law: LawSpec
+) -> dict[str, list[float]]:
+    """Queued ``evaluate`` -> ``accepted`` (then heartbeat, abort) behind one long evaluation, after
+    seeded idle gaps, each cycle followed by the same gap and the same three messages to the echo.
+    """
+    running = client.submit(law, window_s=min(seconds + 10.0, 600.0), settle_s=0.1)
+    context: zmq.Context[Any] = zmq.Context()
+    socket = context.socket(zmq.DEALER)
+    socket.setsockopt(zmq.LINGER, 0)
+    socket.connect(echo_endpoint)
+    evaluate = codec.encode(Evaluate(id=1, eval_id="eval-000000000000", law=law, window_s=0.5, settle_s=0.1))
+    heartbeat = codec.encode(HeartbeatRequest(id=2))
+    abort = codec.encode(Abort(id=3, eval_id="eval-000000000000"))
+    _echo_round_trip(socket, evaluate)
+    rng = np.random.default_rng(10)
+    samples: dict[str, list[float]] = {"accept": [], "heartbeat": [], "echo": [], "echo_heartbeat": []}
+    end = time.monotonic() + seconds
+    try:
+        while time.monotonic() < end:
+            gap_s = float(rng.uniform(*ACCEPT_GAP_MS)) / 1e3
+            time.sleep(gap_s)
+            start = time.perf_counter()
+            eval_id = client.submit(law, window_s=0.5, settle_s=0.1)
+            samples["accept"].append((time.perf_counter() - start) * 1e3)
+            start = time.perf_counter()
+            client.heartbeat()
+            samples["heartbeat"].append((time.perf_counter() - start) * 1e3)
+            client.abort(eval_id)
+            time.sleep(gap_s)
+            samples["echo"].append(_echo_round_trip(socket, evaluate))
+            samples["echo_heartbeat"].append(_echo_round_trip(socket, heartbeat))
+            _echo_round_trip(socket, abort)
+        client.abort(running)
+    finally:
+        socket.close(linger=0)
+        context.term()
+    return samples
+
+
 def loop(
     seconds: float,
     cpu: int | None,
@@ -270,6 +388,15 @@ def loop(
                 pending.remove(message.eval_id)
                 results.append(message.result)
                 client.ack(message.result_id)
+            queued: dict[str, list[float]] = {}
+            echo_fifo = False
+            if poll_status_hz <= 0:
+                echo, echo_endpoint, echo_fifo = start_echo(cpu, _companion_priorities(settings))
+                try:
+                    queued = accept_phase(client, echo_endpoint, seconds, law)
+                finally:
+                    echo.kill()
+                    echo.wait()
             status = client.status()
             client.bye()
         if poller is not None:
@@ -326,14 +453,32 @@ def loop(
         _figure(f"tick_thread_op_{kind}_max_us", value)
     # building, tracing and spooling a result: now the companion's, not the tick thread's
     _figure("companion_chore_max_ms", status.chore_max_us / 1e3)
-    _figure("accept_rtt_p50_ms", float(np.percentile(rtt_ms, 50)))
-    _figure("accept_rtt_ms", float(np.percentile(rtt_ms, 99)))
-    _figure("accept_rtt_max_ms", max(rtt_ms))
+    # evaluate -> accepted: the back-to-back evaluations, then the queued ones of the accept phase
+    accept_ms = rtt_ms + queued["accept"]
+    accept_p99 = float(np.percentile(accept_ms, 99))
+    _figure("accept_rtt_samples", len(accept_ms))
+    _figure("accept_rtt_p50_ms", float(np.percentile(accept_ms, 50)))
+    _figure("accept_rtt_ms", accept_p99)
+    _figure("accept_rtt_max_ms", max(accept_ms))
+    _figure("accept_rtt_back_to_back_p99_ms", float(np.percentile(rtt_ms, 99)))
+    _figure("accept_rtt_queued_p50_ms", float(np.percentile(queued["accept"], 50)))
+    _figure("accept_rtt_queued_p99_ms", float(np.percentile(queued["accept"], 99)))
     # the same path with next to no handling: what client, ZeroMQ and the wake-ups cost alone
-    heartbeat_p99 = float(np.percentile(heartbeat_ms, 99))
-    _figure("heartbeat_rtt_p50_ms", float(np.percentile(heartbeat_ms, 50)))
+    heartbeats = heartbeat_ms + queued["heartbeat"]
+    heartbeat_p99 = float(np.percentile(heartbeats, 99))
+    _figure("heartbeat_rtt_p50_ms", float(np.percentile(heartbeats, 50)))
     _figure("heartbeat_rtt_p99_ms", heartbeat_p99)
-    _figure("accept_over_heartbeat_rtt_p99_ratio", float(np.percentile(rtt_ms, 99)) / heartbeat_p99)
+    _figure("accept_over_heartbeat_rtt_p99_ratio", accept_p99 / heartbeat_p99)
+    # a bare ROUTER echo placed like the companion, interleaved with the accept phase: the floor
+    echo_p99 = float(np.percentile(queued["echo"], 99))
+    _figure("echo_sched_fifo", int(echo_fifo))
+    _figure("echo_rtt_samples", len(queued["echo"]))
+    _figure("echo_rtt_p50_ms", float(np.percentile(queued["echo"], 50)))
+    _figure("echo_rtt_p99_ms", echo_p99)
+    _figure("echo_heartbeat_rtt_p50_ms", float(np.percentile(queued["echo_heartbeat"], 50)))
+    _figure("echo_heartbeat_rtt_p99_ms", float(np.percentile(queued["echo_heartbeat"], 99)))
+    _figure("accept_over_echo_rtt_p99_ratio", accept_p99 / echo_p99)
+    _figure("accept_queued_over_echo_rtt_p99_ratio", float(np.percentile(queued["accept"], 99)) / echo_p99)
     # the loop thread's own handling (with a companion: of its frames), what must fit a tick's slack
     _figure("handle_message_p99_us", status.handle_p99_us)
     _figure("handle_message_max_us", status.handle_max_us)
@@ -368,37 +513,47 @@ def main() -> None:
         default=50,
         help="SCHED_FIFO priority of the benchmark's client (0: ordinary scheduling)",
     )
+    parser.add_argument(
+        "--phases",
+        default="floor,loop,poll",
+        help="comma-separated phases to run (floor, loop, poll; loop is needed by the other two's ratios)",
+    )
     args = parser.parse_args()
+    phases = set(args.phases.split(","))
     cpu = args.cpu if args.cpu is not None else default_cpu()
     load = _start_load(cpu)
     try:
         _figure("seconds", args.seconds)
         _figure("cpu", -1 if cpu is None else cpu)
         _figure("load_process", int(load is not None))
-        floor_figures = floor(args.seconds, cpu)
+        floor_figures = floor(args.seconds, cpu) if "floor" in phases else None
+        if "loop" not in phases:
+            return
         with tempfile.TemporaryDirectory(prefix="lgpc-bench-loop-") as workdir:
             plain = loop(args.seconds, cpu, Path(workdir), args.set, args.client_priority)
-        with tempfile.TemporaryDirectory(prefix="lgpc-bench-loop-poll-") as workdir:
-            polled = loop(
-                args.seconds,
-                cpu,
-                Path(workdir),
-                args.set,
-                args.client_priority,
-                poll_status_hz=args.poll_status_hz,
+        if "poll" in phases:
+            with tempfile.TemporaryDirectory(prefix="lgpc-bench-loop-poll-") as workdir:
+                polled = loop(
+                    args.seconds,
+                    cpu,
+                    Path(workdir),
+                    args.set,
+                    args.client_priority,
+                    poll_status_hz=args.poll_status_hz,
+                )
+            _figure("no_poll_missed_per_1e6_ticks", plain["window_missed_per_1e6_ticks"])
+            no_poll = max(plain["window_missed_per_1e6_ticks"], 1e-9)
+            _figure("status_poll_over_no_poll_missed_ratio", polled["window_missed_per_1e6_ticks"] / no_poll)
+        if floor_figures is not None:
+            all_missed = plain["all_ticks_missed_per_1e6_ticks"]
+            _figure(
+                "all_ticks_over_floor_missed_ratio",
+                all_missed / max(floor_figures["floor_missed_per_1e6_ticks"], 1e-9),
             )
-        _figure("no_poll_missed_per_1e6_ticks", plain["window_missed_per_1e6_ticks"])
-        no_poll = max(plain["window_missed_per_1e6_ticks"], 1e-9)
-        _figure("status_poll_over_no_poll_missed_ratio", polled["window_missed_per_1e6_ticks"] / no_poll)
-        all_missed = plain["all_ticks_missed_per_1e6_ticks"]
-        _figure(
-            "all_ticks_over_floor_missed_ratio",
-            all_missed / max(floor_figures["floor_missed_per_1e6_ticks"], 1e-9),
-        )
-        _figure(
-            "all_ticks_over_floor_lateness_max_ratio",
-            plain["all_ticks_lateness_max_us"] / max(floor_figures["floor_lateness_max_us"], 1e-9),
-        )
+            _figure(
+                "all_ticks_over_floor_lateness_max_ratio",
+                plain["all_ticks_lateness_max_us"] / max(floor_figures["floor_lateness_max_us"], 1e-9),
+            )
     finally:
         if load is not None:
             load.kill()

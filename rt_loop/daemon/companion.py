@@ -213,7 +213,7 @@ class Companion:
             max_message_bytes=self.config.max_message_bytes,
             curve_secret_key_file=self.config.curve_secret_key_file,
             curve_allowed_clients_dir=self.config.curve_allowed_clients_dir,
-            io_thread_priority=max(1, self.config.rt_priority - 20) if rt and _has_fifo() else None,
+            io_thread_priority=_io_thread_priority(self.config.rt_priority) if rt else None,
         )
         return self.server.endpoint
 
@@ -1098,11 +1098,19 @@ def _plant_config(config: LoopConfig, load: Callable[[Path | None, str], Any]) -
     return _PLANT_CACHE[key]
 
 
-def _has_fifo() -> bool:
+def _io_thread_priority(loop_priority: int) -> int | None:
+    """One above this thread's SCHED_FIFO priority (at most the loop's); None when not under SCHED_FIFO.
+
+    The I/O thread shares this thread's CPU: at the same priority a reply queued by ``send`` would
+    wait until this thread next blocks (after the enqueue frame and the rest of the pump).
+    """
     try:
-        return os.sched_getscheduler(0) == os.SCHED_FIFO
+        if os.sched_getscheduler(0) != os.SCHED_FIFO:
+            return None
+        own = os.sched_getparam(0).sched_priority
     except OSError:
-        return False
+        return None
+    return min(own + 1, max(loop_priority, own))
 
 
 __all__ = ["ACTUATORS", "READY_TIMEOUT_S", "Companion", "CompanionError", "MirrorJob"]
