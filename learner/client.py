@@ -25,7 +25,7 @@ import numpy as np
 import zmq
 from pydantic import BaseModel
 
-from protocol.codec import decode_reply, encode
+from protocol.codec import decode_reply, encode_fields
 from protocol.errors import ErrorCode, ProtocolError
 from protocol.law import LawSpec
 from protocol.messages import (
@@ -116,7 +116,9 @@ class _Heartbeat(threading.Thread):
         counter = itertools.count(1)
         try:
             while not self._stop_event.is_set():
-                self._socket.send(encode(HeartbeatRequest(id=f"hb{next(counter)}", session=self._session)))
+                self._socket.send(
+                    encode_fields(HeartbeatRequest(id=f"hb{next(counter)}", session=self._session))
+                )
                 deadline = time.monotonic() + self._interval_s
                 while (remaining := deadline - time.monotonic()) > 0 and not self._stop_event.is_set():
                     if self._socket.poll(int(remaining * 1000) + 1):
@@ -423,7 +425,7 @@ class LoopClient:
         if self._socket is None:
             raise LoopClientError("not connected: call connect(endpoint) first")
         request_id = getattr(message, "id", None)
-        self._socket.send(encode(message))
+        self._socket.send(encode_fields(message))
         deadline = time.monotonic() + self.timeout_s
         while True:
             reply = self._receive(deadline - time.monotonic())

@@ -43,6 +43,40 @@ def encode(message: BaseModel) -> bytes:
     return encode_map(message.model_dump(mode="python"))
 
 
+def encode_accepted(
+    request_id: int | str | None, eval_id: str, queue_position: int, *, spooled: bool = False
+) -> bytes:
+    """``encode(Accepted(...))`` byte for byte, without building the model (the accept round trip's reply).
+
+    The caller passes values that already passed validation (the request's id and eval_id).
+    """
+    return encode_map(
+        {
+            "v": PROTOCOL_VERSION,
+            "id": request_id,
+            "type": "accepted",
+            "eval_id": eval_id,
+            "queue_position": queue_position,
+            "spooled": spooled,
+        }
+    )
+
+
+def encode_fields(message: BaseModel) -> bytes:
+    """``encode(message)`` byte for byte for a message whose fields are msgpack-native or LawSpec.
+
+    Reads the fields in declaration order instead of ``model_dump`` (a third less on cold
+    caches, where a client's ``evaluate`` is encoded); for ``Evaluate`` and flat requests.
+    """
+    data: dict[str, Any] = {}
+    for name in type(message).model_fields:
+        value = getattr(message, name)
+        if isinstance(value, LawSpec):
+            value = {field: getattr(value, field) for field in LawSpec.model_fields}
+        data[name] = value
+    return encode_map(data)
+
+
 def encode_map(data: dict[str, Any]) -> bytes:
     """A plain map as msgpack (used for hand-built and deliberately bad messages too)."""
     packed: bytes = msgpack.packb(data, use_bin_type=True, default=_default)
@@ -111,9 +145,7 @@ def _unpack(data: bytes, max_bytes: int, max_array_len: int, max_map_len: int) -
 def _envelope(obj: dict[str, Any], known: frozenset[str], direction: str) -> int | str | None:
     request_id = obj.get("id")
     if not (
-        request_id is None
-        or type(request_id) is int
-        or (type(request_id) is str and len(request_id) <= 64)
+        request_id is None or type(request_id) is int or (type(request_id) is str and len(request_id) <= 64)
     ):
         raise ProtocolError(
             ErrorCode.BAD_ENVELOPE,
@@ -254,6 +286,8 @@ __all__ = [
     "decode_request",
     "describe_validation_error",
     "encode",
+    "encode_accepted",
+    "encode_fields",
     "encode_map",
     "probe",
 ]

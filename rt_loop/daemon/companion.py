@@ -227,6 +227,21 @@ class Companion:
         else:
             server.send(identity, message, unsolicited=unsolicited)
 
+    def _send_accepted(
+        self, identity: bytes, request_id: Any, eval_id: str, position: int, *, spooled: bool = False
+    ) -> None:
+        """``accepted``, encoded without building the model (the round trip clients wait on).
+
+        Without a socket the outbox keeps replies as models, as its in-process readers expect.
+        """
+        if self.server is None:
+            reply = Accepted(id=request_id, eval_id=eval_id, queue_position=position, spooled=spooled)
+            self.outbox.append((identity, reply))
+        else:
+            self.server.send_bytes(
+                identity, codec.encode_accepted(request_id, eval_id, position, spooled=spooled)
+            )
+
     def _holder(self) -> bytes | None:
         """Socket identity of the lease holder (without a socket: the last ``hello`` sender)."""
         if self.server is None:
@@ -446,7 +461,7 @@ class Companion:
                 ),
             )
             return
-        self._send(identity, Accepted(id=request_id, eval_id=eval_id, queue_position=pending))
+        self._send_accepted(identity, request_id, eval_id, pending)
         self._seq += 1
         job.seq = self._seq
         self.jobs[job.seq] = job
@@ -473,7 +488,7 @@ class Companion:
         result_id = next((rid for rid in self._unacked() if self._eval_of.get(rid) == eval_id), None)
         if result_id is None:
             return False
-        self._send(identity, Accepted(id=request_id, eval_id=eval_id, queue_position=0, spooled=True))
+        self._send_accepted(identity, request_id, eval_id, 0, spooled=True)
         payload = self._payload_of(result_id)
         if payload is not None:
             self._send(identity, payload, unsolicited=True)
@@ -1043,7 +1058,7 @@ class Companion:
             )
             if isinstance(request, Evaluate):
                 job = evaluate_job(request, self.config, self.rate_hz)
-                codec.encode(Accepted(id=request.id, eval_id=job.eval_id, queue_position=0))
+                codec.encode_accepted(request.id, job.eval_id, 0)
                 job_to_frame(job)
         except (ProtocolError, JobRejectedError):
             self._warm_payload = self._builtin_warm_payload

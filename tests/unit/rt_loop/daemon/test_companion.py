@@ -29,10 +29,11 @@ from protocol.messages import (
     StatusRequest,
     Welcome,
 )
-from rt_loop.daemon.companion import Companion
+from rt_loop.daemon.companion import Companion, _io_thread_priority
 from rt_loop.daemon.link import Link, link_pair
 from rt_loop.daemon.outcome import BaselineRef
 from rt_loop.daemon.ring import SampleRing
+from rt_loop.daemon.server import LoopServer
 from rt_loop.daemon.spawn import _child_setup
 from tests.unit.rt_loop.daemon.daemon_fakes import ALWAYS_ON, RIG, loop_config
 
@@ -45,9 +46,7 @@ class Harness:
         self.loop = Link(loop_read, loop_write)
         config = loop_config(tmp_path, endpoint="tcp://127.0.0.1:*", **overrides)
         ring = SampleRing(0, capacity=16)
-        self.companion = Companion(
-            config, RIG, Link(child_read, child_write), ring, ("loop-id", 2000, clock)
-        )
+        self.companion = Companion(config, RIG, Link(child_read, child_write), ring, ("loop-id", 2000, clock))
         self.endpoint = self.companion.bind()
         self.thread = threading.Thread(target=self.companion.serve, daemon=True)
         self.thread.start()
@@ -209,3 +208,48 @@ def test___child_setup___real_time_only_when_the_loop_asks_for_it(tmp_path: Path
     assert policy in (os.SCHED_FIFO, os.SCHED_OTHER)  # FIFO where permitted (root here), else as it was
     if os.geteuid() == 0:
         assert policy == os.SCHED_FIFO
+
+
+def test___io_thread_priority___one_above_this_thread_at_most_the_loops(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr(os, "sched_getscheduler", lambda pid: os.SCHED_FIFO)
+    monkeypatch.setattr(os, "sched_getparam", lambda pid: os.sched_param(60))
+    assert _io_thread_priority(80) == 61
+    assert _io_thread_priority(60) == 60, "never above the loop's own priority"
+    monkeypatch.setattr(os, "sched_getscheduler", lambda pid: os.SCHED_OTHER)
+    assert _io_thread_priority(80) is None, "no SCHED_FIFO here: leave the I/O thread as it is"
+
+
+def _thread_priorities_of_a_fifo_server(priority: int) -> list[int]:
+    """A forked child at SCHED_FIFO ``priority`` binds a LoopServer as the companion does; its priorities."""
+    read_fd, write_fd = os.pipe()
+    pid = os.fork()
+    if pid == 0:
+        code = 1
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            server = LoopServer(
+                "tcp://127.0.0.1:*", max_message_bytes=1 << 16, io_thread_priority=_io_thread_priority(80)
+            )
+            deadline = time.monotonic() + 5
+            while time.monotonic() < deadline and len(os.listdir("/proc/self/task")) < 3:
+                time.sleep(0.01)
+            found = [os.sched_getparam(int(tid)).sched_priority for tid in os.listdir("/proc/self/task")]
+            os.write(write_fd, " ".join(map(str, found)).encode())
+            server.close()
+            code = 0
+        finally:
+            os._exit(code)
+    os.close(write_fd)
+    _, status = os.waitpid(pid, 0)
+    text = os.read(read_fd, 200).decode()
+    os.close(read_fd)
+    assert os.waitstatus_to_exitcode(status) == 0, text
+    return [int(p) for p in text.split()]
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="SCHED_FIFO needs root (or CAP_SYS_NICE)")
+def test___companion_under_fifo___runs_its_zeromq_io_thread_one_step_above_it() -> None:
+    priorities = _thread_priorities_of_a_fifo_server(60)
+    assert 61 in priorities and 60 in priorities, priorities
