@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from pydantic import BaseModel
 
 from protocol import codec
+from protocol.law import LawSpec
 from protocol.messages import Accepted, Evaluate
 from tests.law_strategies import law_specs
 from tests.unit.protocol.test_messages import REQUESTS
@@ -38,7 +38,7 @@ def test___every_request_type___encodes_by_fields_to_the_same_bytes() -> None:
 def test___any_evaluate___encodes_by_fields_to_the_same_bytes(
     request_id: int | str | None,
     eval_id: str,
-    law: BaseModel,
+    law: LawSpec,
     settle_s: float | None,
     window_s: float | None,
     record_trace: bool,
