@@ -1019,7 +1019,12 @@ class Companion:
                 timeout = _POLL_BUSY_MS if self.busy() else _POLL_IDLE_MS
                 if warm_every_ns:
                     timeout = max(1, min(timeout, warm_every_ns // 1_000_000))
-                if not poller.poll(timeout) and warm_every_ns:
+                ready = poller.poll(timeout)
+                if any(source is server.socket for source, _ in ready):
+                    # a request woke us: answer it before the pass reads the link (an empty read
+                    # costs ~60 us on cold caches); admission uses the mirror of the last pass
+                    self._serve_requests()
+                elif not ready and warm_every_ns:
                     now = time.perf_counter_ns()
                     if now - self._last_handled_ns >= warm_every_ns:
                         self._keep_warm()

@@ -240,3 +240,21 @@ def test___bad_replay___is_refused_before_sending(fake: Callable[[Script], FakeL
 def test___request_before_connect___explains() -> None:
     with pytest.raises(Exception, match="connect"):
         LoopClient("c").status()
+
+
+def test___generated_eval_ids___are_distinct_twelve_hex_digits(fake: Callable[[Script], FakeLoop]) -> None:
+    with LoopClient("c", timeout_s=5, heartbeat=False) as client:
+        client.connect(fake(standard).endpoint)
+        client.hello()
+        ids = [client.submit(LAW) for _ in range(4)]
+    assert all(re.fullmatch(r"eval-[0-9a-f]{12}", eval_id) for eval_id in ids), ids
+    assert len(set(ids)) == 4
+
+
+def test___nothing_waiting___poll_with_no_time_returns_none(fake: Callable[[Script], FakeLoop]) -> None:
+    with LoopClient("c", timeout_s=5, heartbeat=False) as client:
+        client.connect(fake(standard).endpoint)
+        client.hello()
+        assert client.poll_result(0) is None
+        assert client.poll(0) is None
+        assert client.heartbeat().state == "IDLE", "the socket still answers after a zero-time receive"
