@@ -10,8 +10,8 @@ Run: python bench/loop.py --seconds S
    ``accepted`` of queued evaluations (aborted after) after seeded idle gaps, interleaved with
    the same pattern against a bare ZeroMQ ROUTER echo process placed and prioritised like the
    companion (``echo_rtt_*``: this VM's floor for any such round trip); the loop's own
-   histograms (every tick, every state) come back in ``status``, with the longest operation of
-   the tick thread besides the tick (``tick_thread_longest_op_us``);
+   histograms (every tick, every state; read before the accept phase) come back in ``status``,
+   with the longest operation of the tick thread besides the tick (``tick_thread_longest_op_us``);
 3. the same loop run again with a second process polling ``status`` at 200/s
    (``status_poll_*``), against the window misses of run 2 (``no_poll_missed_per_1e6_ticks``).
 A busy process pinned to the other CPU loads the machine during both phases, so the floor and
@@ -388,6 +388,7 @@ def loop(
                 pending.remove(message.eval_id)
                 results.append(message.result)
                 client.ack(message.result_id)
+            status = handling = client.status()  # the loop's figures: the evaluations above only
             queued: dict[str, list[float]] = {}
             echo_fifo = False
             if poll_status_hz <= 0:
@@ -397,7 +398,7 @@ def loop(
                 finally:
                     echo.kill()
                     echo.wait()
-            status = client.status()
+                handling = client.status()  # the companion's handling figures: with the accept phase
             client.bye()
         if poller is not None:
             poller.kill()
@@ -480,15 +481,15 @@ def loop(
     _figure("accept_over_echo_rtt_p99_ratio", accept_p99 / echo_p99)
     _figure("accept_queued_over_echo_rtt_p99_ratio", float(np.percentile(queued["accept"], 99)) / echo_p99)
     # the loop thread's own handling (with a companion: of its frames), what must fit a tick's slack
-    _figure("handle_message_p99_us", status.handle_p99_us)
-    _figure("handle_message_max_us", status.handle_max_us)
+    _figure("handle_message_p99_us", handling.handle_p99_us)
+    _figure("handle_message_max_us", handling.handle_max_us)
     # decode + validate + compile + admit + reply of an evaluate, where it runs (companion or loop)
-    _figure("evaluate_handling_p99_us", status.handle_p99_us_by_type.get("evaluate", 0.0))
-    _figure("handle_evaluate_count", status.handle_count_by_type.get("evaluate", 0))
-    for kind, value in sorted(status.handle_p99_us_by_type.items()):
-        _figure(f"handle_{kind}_p50_us", status.handle_p50_us_by_type[kind])
+    _figure("evaluate_handling_p99_us", handling.handle_p99_us_by_type.get("evaluate", 0.0))
+    _figure("handle_evaluate_count", handling.handle_count_by_type.get("evaluate", 0))
+    for kind, value in sorted(handling.handle_p99_us_by_type.items()):
+        _figure(f"handle_{kind}_p50_us", handling.handle_p50_us_by_type[kind])
         _figure(f"handle_{kind}_p99_us", value)
-    _figure("messages_handled", status.messages_handled)
+    _figure("messages_handled", handling.messages_handled)
     _figure("sched_fifo", int(status.realtime_granted))
     _figure("client_sched_fifo", int(client_fifo))
     return figures
