@@ -1119,7 +1119,7 @@ def _plant_config(config: LoopConfig, load: Callable[[Path | None, str], Any]) -
 
 
 def _io_thread_priority(loop_priority: int) -> int | None:
-    """One above this thread's SCHED_FIFO priority (at most the loop's); None when not under SCHED_FIFO.
+    """One above this thread's SCHED_FIFO priority, below the tick thread's; None when not under SCHED_FIFO.
 
     The I/O thread shares this thread's CPU: at the same priority a reply queued by ``send`` would
     wait until this thread next blocks (after the enqueue frame and the rest of the pump).
@@ -1130,7 +1130,7 @@ def _io_thread_priority(loop_priority: int) -> int | None:
         own = os.sched_getparam(0).sched_priority
     except OSError:
         return None
-    return min(own + 1, max(loop_priority, own))
+    return max(1, min(own + 1, loop_priority - 1))
 
 
 __all__ = ["ACTUATORS", "READY_TIMEOUT_S", "Companion", "CompanionError", "MirrorJob"]

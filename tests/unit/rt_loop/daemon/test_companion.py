@@ -210,13 +210,15 @@ def test___child_setup___real_time_only_when_the_loop_asks_for_it(tmp_path: Path
         assert policy == os.SCHED_FIFO
 
 
-def test___io_thread_priority___one_above_this_thread_at_most_the_loops(
+def test___io_thread_priority___one_above_this_thread_below_the_tick_thread(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     monkeypatch.setattr(os, "sched_getscheduler", lambda pid: os.SCHED_FIFO)
     monkeypatch.setattr(os, "sched_getparam", lambda pid: os.sched_param(60))
     assert _io_thread_priority(80) == 61
-    assert _io_thread_priority(60) == 60, "never above the loop's own priority"
+    assert _io_thread_priority(61) == 60, "below the tick thread's priority"
+    monkeypatch.setattr(os, "sched_getparam", lambda pid: os.sched_param(80))
+    assert _io_thread_priority(80) == 79, "a companion thread at the loop's priority: still below the tick"
     monkeypatch.setattr(os, "sched_getscheduler", lambda pid: os.SCHED_OTHER)
     assert _io_thread_priority(80) is None, "no SCHED_FIFO here: leave the I/O thread as it is"
 
