@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import os
 import threading
 import time
 import zlib
@@ -25,7 +26,7 @@ import numpy as np
 import zmq
 from pydantic import BaseModel
 
-from protocol.codec import decode_reply, encode
+from protocol.codec import decode_reply, encode_fields
 from protocol.errors import ErrorCode, ProtocolError
 from protocol.law import LawSpec
 from protocol.messages import (
@@ -55,6 +56,8 @@ from protocol.messages import (
 from protocol.version import SOFTWARE_VERSION
 
 _R = TypeVar("_R", bound=BaseModel)
+_MAX_TIMEOUT_MS = 2**31 - 1
+"""The longest receive timeout ZeroMQ takes (an int option, in ms)."""
 
 
 class LoopClientError(Exception):
@@ -116,7 +119,9 @@ class _Heartbeat(threading.Thread):
         counter = itertools.count(1)
         try:
             while not self._stop_event.is_set():
-                self._socket.send(encode(HeartbeatRequest(id=f"hb{next(counter)}", session=self._session)))
+                self._socket.send(
+                    encode_fields(HeartbeatRequest(id=f"hb{next(counter)}", session=self._session))
+                )
                 deadline = time.monotonic() + self._interval_s
                 while (remaining := deadline - time.monotonic()) > 0 and not self._stop_event.is_set():
                     if self._socket.poll(int(remaining * 1000) + 1):
@@ -228,7 +233,7 @@ class LoopClient:
         eval_id: str | None = None,
     ) -> str:
         """Queue a valves-OFF baseline; return its eval id (the result carries ``unforced_cp``)."""
-        eval_id = eval_id or f"baseline-{uuid4().hex[:12]}"
+        eval_id = eval_id or f"baseline-{_random_hex(6)}"
         request = Baseline(
             id=self._next_id(),
             eval_id=eval_id,
@@ -259,7 +264,7 @@ class LoopClient:
                 else replay
             )
             replay_ticks(data)
-        eval_id = eval_id or f"eval-{uuid4().hex[:12]}"
+        eval_id = eval_id or f"eval-{_random_hex(6)}"
         request = Evaluate(
             id=self._next_id(),
             eval_id=eval_id,
@@ -423,7 +428,7 @@ class LoopClient:
         if self._socket is None:
             raise LoopClientError("not connected: call connect(endpoint) first")
         request_id = getattr(message, "id", None)
-        self._socket.send(encode(message))
+        self._socket.send(encode_fields(message))
         deadline = time.monotonic() + self.timeout_s
         while True:
             reply = self._receive(deadline - time.monotonic())
@@ -436,10 +441,17 @@ class LoopClient:
                 return reply
 
     def _receive(self, timeout_s: float) -> Reply | None:
+        """The next message within ``timeout_s``, or None.
+
+        A receive timeout on the socket, not ``poll``: one C call instead of a Poller built per
+        call (on cold caches, after the learner computed, about 40 us less per round trip).
+        """
         assert self._socket is not None
-        if not self._socket.poll(max(0, math.ceil(timeout_s * 1000))):
+        self._socket.setsockopt(zmq.RCVTIMEO, min(max(0, math.ceil(timeout_s * 1000)), _MAX_TIMEOUT_MS))
+        try:
+            frames = self._socket.recv_multipart()
+        except zmq.Again:
             return None
-        frames = self._socket.recv_multipart()
         try:
             reply = decode_reply(frames[-1])
         except ProtocolError as exc:
@@ -471,6 +483,11 @@ class LoopClient:
         if isinstance(reply, Error):
             raise LoopRejectedError(reply.code, reply.message)
         raise LoopClientError(f"expected {kind.__name__}, the loop replied {reply.type}")
+
+
+def _random_hex(n_bytes: int) -> str:
+    """``2 * n_bytes`` random hex digits for an eval id (``os.urandom``: a third of ``uuid4``'s cost)."""
+    return os.urandom(n_bytes).hex()
 
 
 def _file_crc32(path: Path) -> int:

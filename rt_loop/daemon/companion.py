@@ -215,7 +215,7 @@ class Companion:
             max_message_bytes=self.config.max_message_bytes,
             curve_secret_key_file=self.config.curve_secret_key_file,
             curve_allowed_clients_dir=self.config.curve_allowed_clients_dir,
-            io_thread_priority=max(1, self.config.rt_priority - 20) if rt and _has_fifo() else None,
+            io_thread_priority=_io_thread_priority(self.config.rt_priority) if rt else None,
         )
         return self.server.endpoint
 
@@ -228,6 +228,21 @@ class Companion:
             server.send_bytes(identity, message, unsolicited=unsolicited)
         else:
             server.send(identity, message, unsolicited=unsolicited)
+
+    def _send_accepted(
+        self, identity: bytes, request_id: Any, eval_id: str, position: int, *, spooled: bool = False
+    ) -> None:
+        """``accepted``, encoded without building the model (the round trip clients wait on).
+
+        Without a socket the outbox keeps replies as models, as its in-process readers expect.
+        """
+        if self.server is None:
+            reply = Accepted(id=request_id, eval_id=eval_id, queue_position=position, spooled=spooled)
+            self.outbox.append((identity, reply))
+        else:
+            self.server.send_bytes(
+                identity, codec.encode_accepted(request_id, eval_id, position, spooled=spooled)
+            )
 
     def _holder(self) -> bytes | None:
         """Socket identity of the lease holder (without a socket: the last ``hello`` sender)."""
@@ -448,7 +463,7 @@ class Companion:
                 ),
             )
             return
-        self._send(identity, Accepted(id=request_id, eval_id=eval_id, queue_position=pending))
+        self._send_accepted(identity, request_id, eval_id, pending)
         self._seq += 1
         job.seq = self._seq
         self.jobs[job.seq] = job
@@ -475,7 +490,7 @@ class Companion:
         result_id = next((rid for rid in self._unacked() if self._eval_of.get(rid) == eval_id), None)
         if result_id is None:
             return False
-        self._send(identity, Accepted(id=request_id, eval_id=eval_id, queue_position=0, spooled=True))
+        self._send_accepted(identity, request_id, eval_id, 0, spooled=True)
         payload = self._payload_of(result_id)
         if payload is not None:
             self._send(identity, payload, unsolicited=True)
@@ -1013,7 +1028,12 @@ class Companion:
                 timeout = _POLL_BUSY_MS if self.busy() else _POLL_IDLE_MS
                 if warm_every_ns:
                     timeout = max(1, min(timeout, warm_every_ns // 1_000_000))
-                if not poller.poll(timeout) and warm_every_ns:
+                ready = poller.poll(timeout)
+                if any(source is server.socket for source, _ in ready):
+                    # a request woke us: answer it before the pass reads the link (an empty read
+                    # costs ~60 us on cold caches); admission uses the mirror of the last pass
+                    self._serve_requests()
+                elif not ready and warm_every_ns:
                     now = time.perf_counter_ns()
                     if now - self._last_handled_ns >= warm_every_ns:
                         self._keep_warm()
@@ -1052,7 +1072,7 @@ class Companion:
             )
             if isinstance(request, Evaluate):
                 job = evaluate_job(request, self.config, self.rate_hz)
-                codec.encode(Accepted(id=request.id, eval_id=job.eval_id, queue_position=0))
+                codec.encode_accepted(request.id, job.eval_id, 0)
                 pack_enqueue(0, job)
         except (ProtocolError, JobRejectedError):
             self._warm_payload = self._builtin_warm_payload
@@ -1107,11 +1127,19 @@ def _plant_config(config: LoopConfig, load: Callable[[Path | None, str], Any]) -
     return _PLANT_CACHE[key]
 
 
-def _has_fifo() -> bool:
+def _io_thread_priority(loop_priority: int) -> int | None:
+    """One above this thread's SCHED_FIFO priority, below the tick thread's; None when not under SCHED_FIFO.
+
+    The I/O thread shares this thread's CPU: at the same priority a reply queued by ``send`` would
+    wait until this thread next blocks (after the enqueue frame and the rest of the pump).
+    """
     try:
-        return os.sched_getscheduler(0) == os.SCHED_FIFO
+        if os.sched_getscheduler(0) != os.SCHED_FIFO:
+            return None
+        own = os.sched_getparam(0).sched_priority
     except OSError:
-        return False
+        return None
+    return max(1, min(own + 1, loop_priority - 1))
 
 
 __all__ = ["ACTUATORS", "READY_TIMEOUT_S", "Companion", "CompanionError", "MirrorJob"]
