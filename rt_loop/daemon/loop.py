@@ -63,6 +63,7 @@ from rt_loop.daemon.ring import (
 from rt_loop.daemon.spawn import CompanionHandle, start_companion
 from rt_loop.daemon.spool import check_writable
 from rt_loop.daemon.states import LoopState, check_transition
+from rt_loop.daemon.subnormals import flush_subnormals
 from rt_loop.daemon.unpaced import run_ticks, warm_up_run_ticks
 from rt_loop.law import kernel
 from rt_loop.law import layout as L
@@ -438,47 +439,52 @@ class LoopDaemon:
             _ = daq
 
     def _run_unpaced(self, max_ticks: int | None) -> None:
-        """Ticks while there is work, in numba blocks on the fused path; stand still while idle."""
-        link = self.link
-        assert link is not None
-        ring = self.ring
-        stop_at = None if max_ticks is None else self.ticks_run + max_ticks
-        while self._stop_signal is None and (stop_at is None or self.ticks_run < stop_at):
-            self._flush_outgoing()
-            if link.readable():
-                self._service_one()
+        """Ticks while there is work, in numba blocks on the fused path; stand still while idle.
+
+        Subnormal floats are flushed to zero meanwhile (``subnormals``: the plant's decaying
+        states would otherwise tick 30 times slower; results are unchanged).
+        """
+        with flush_subnormals():
+            link = self.link
+            assert link is not None
+            ring = self.ring
+            stop_at = None if max_ticks is None else self.ticks_run + max_ticks
+            while self._stop_signal is None and (stop_at is None or self.ticks_run < stop_at):
+                self._flush_outgoing()
+                if link.readable():
+                    self._service_one()
+                    if self._mirror_dirty:
+                        self._publish_state()
+                    continue
                 if self._mirror_dirty:
                     self._publish_state()
-                continue
-            if self._mirror_dirty:
-                self._publish_state()
-            if self.ticks_run >= self._next_housekeeping:
-                self._housekeeping()
-                self._next_housekeeping = self.ticks_run + _HOUSEKEEPING_TICKS
-            if not self._has_work():
-                if max_ticks is not None:
-                    return
+                if self.ticks_run >= self._next_housekeeping:
+                    self._housekeeping()
+                    self._next_housekeeping = self.ticks_run + _HOUSEKEEPING_TICKS
+                if not self._has_work():
+                    if max_ticks is not None:
+                        return
+                    self._flush_outgoing()
+                    link.flush()
+                    link.wait_readable(int(_IDLE_WAIT_S * 1000))
+                    if link.peer_gone and not link.readable():
+                        self._companion_gone()
+                    continue
                 self._flush_outgoing()
-                link.flush()
-                link.wait_readable(int(_IDLE_WAIT_S * 1000))
-                if link.peer_gone and not link.readable():
-                    self._companion_gone()
-                continue
-            self._flush_outgoing()
-            room = ring.free()
-            if room <= 0:
-                select.select([link.fd], [], [], 0.0005)
-                if link.peer_gone:
-                    self._companion_gone()
-                continue
-            # idle and closing the lines: one tick at a time, so the loop stops the tick they are OFF
-            n = 1 if self.current is None else min(room, _BLOCK_TICKS, max(1, self.phase_left))
-            if stop_at is not None:
-                n = min(n, stop_at - self.ticks_run)
-            if self.fused is not None and self.replay_cmds is None and not self.rest_watch and n > 1:
-                self._unpaced_block(n)
-            else:
-                self._unpaced_tick()
+                room = ring.free()
+                if room <= 0:
+                    select.select([link.fd], [], [], 0.0005)
+                    if link.peer_gone:
+                        self._companion_gone()
+                    continue
+                # idle and closing the lines: one tick at a time, so the loop stops the tick they are OFF
+                n = 1 if self.current is None else min(room, _BLOCK_TICKS, max(1, self.phase_left))
+                if stop_at is not None:
+                    n = min(n, stop_at - self.ticks_run)
+                if self.fused is not None and self.replay_cmds is None and not self.rest_watch and n > 1:
+                    self._unpaced_block(n)
+                else:
+                    self._unpaced_tick()
 
     def _has_work(self) -> bool:
         """Unpaced: something to tick for (a job, or lines still closing through the guard)."""
