@@ -10,6 +10,7 @@ whole chunks; nothing here runs per tick.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -26,6 +27,7 @@ from rt_loop.daemon.ring import (
     R_K,
     R_LATENESS_NS,
     R_MISSED,
+    R_PHASE,
     Chunk,
     RingArrays,
     RingReader,
@@ -104,39 +106,40 @@ class SampleCollector:
         self.last_k = int(ints[-1, R_K])
         if not self.jobs:
             return
-        running = ints[:, R_JOB] != 0
-        if not running.any():
-            return
-        for seq in np.unique(ints[running, R_JOB]):
-            samples = self.jobs.get(int(seq))
+        for seq, start, stop in job_spans(ints[:, R_JOB]):
+            samples = self.jobs.get(seq)
             if samples is not None:
-                self._take_job(samples, chunk, ints[:, R_JOB] == seq)
+                self._take_job(samples, chunk, slice(start, stop))
 
-    def _take_job(self, samples: JobSamples, chunk: Chunk, rows: NDArray[np.bool_]) -> None:
+    def _take_job(self, samples: JobSamples, chunk: Chunk, rows: slice) -> None:
+        """Add one job's consecutive records (views on the chunk, no copies but the trace's)."""
         ints = chunk.ints[rows]
         floats = chunk.floats[rows]
-        phase = ints[:, 2]
+        lines = chunk.lines[rows]
+        phase = ints[:, R_PHASE]
         if samples.trace is not None:
-            active = phase != PHASE_NONE
+            active = _span_of(phase != PHASE_NONE)
             aux = floats[active, N_SENSORS + self.aux_offset : N_SENSORS + self.aux_offset + self.n_aux]
             samples.trace.extend(
                 floats[active, :N_SENSORS],
-                chunk.lines[rows][active],
+                lines[active],
                 (ints[active, R_LATENESS_NS] * 1e-3).astype(np.float32),
                 aux,
             )
-        window = phase == PHASE_WINDOW
-        if not window.any():
+        window = _span_of(phase == PHASE_WINDOW)
+        window_ints = ints[window]
+        if not window_ints.shape[0]:
             return
-        samples.lateness.record_many(ints[window, R_LATENESS_NS])
-        samples.compute.record_many(ints[window, R_COMPUTE_NS])
-        longest, samples.trailing_late_run = late_runs(ints[window, R_MISSED] != 0, samples.trailing_late_run)
+        samples.lateness.record_many(window_ints[:, R_LATENESS_NS])
+        samples.compute.record_many(window_ints[:, R_COMPUTE_NS])
+        missed = window_ints[:, R_MISSED] != 0
+        longest, samples.trailing_late_run = late_runs(missed, samples.trailing_late_run)
         samples.longest_late_run = max(samples.longest_late_run, longest)
         diag = chunk.diag[rows][window]
         samples.m_sum += float(diag[:, 0].sum())
         samples.v3_sum += float(diag[:, 1].sum())
-        samples.window_rows += int(window.sum())
-        self._take_open(samples, floats[window], chunk.lines[rows][window])
+        samples.window_rows += int(window_ints.shape[0])
+        self._take_open(samples, floats[window], lines[window])
         if samples.unforced is not None and samples.unforced_n < samples.unforced.shape[0]:
             cp = floats[window, :N_SENSORS]
             take = min(cp.shape[0], samples.unforced.shape[0] - samples.unforced_n)
@@ -159,6 +162,27 @@ class SampleCollector:
         samples.open_rows += count
 
 
+def job_spans(jobs: NDArray[np.int64]) -> list[tuple[int, int, int]]:
+    """(job, start, stop) of each run of equal non-zero job numbers in a chunk's job column."""
+    n = int(jobs.shape[0])
+    if n == 0:
+        return []
+    starts = np.flatnonzero(jobs[1:] != jobs[:-1]) + 1
+    bounds = [0, *starts.tolist(), n]
+    return [(int(jobs[start]), start, stop) for start, stop in itertools.pairwise(bounds) if jobs[start]]
+
+
+def _span_of(mask: NDArray[np.bool_]) -> slice | NDArray[np.bool_]:
+    """``mask`` as a slice when its True rows are consecutive (a view instead of a copy), else itself."""
+    hits = np.flatnonzero(mask)
+    if hits.shape[0] == 0:
+        return slice(0, 0)
+    first, last = int(hits[0]), int(hits[-1])
+    if last - first + 1 == hits.shape[0]:
+        return slice(first, last + 1)
+    return mask
+
+
 def late_runs(missed: NDArray[np.bool_], carry: int) -> tuple[int, int]:
     """The longest run of True in ``missed`` and the run still open at its end.
 
@@ -179,4 +203,4 @@ def late_runs(missed: NDArray[np.bool_], carry: int) -> tuple[int, int]:
     return int(lengths.max()), trailing
 
 
-__all__ = ["JobSamples", "SampleCollector", "late_runs"]
+__all__ = ["JobSamples", "SampleCollector", "job_spans", "late_runs"]

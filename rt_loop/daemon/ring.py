@@ -251,6 +251,16 @@ class Chunk:
         return int(self.ints.shape[0])
 
 
+def _copy_span(column: NDArray[Any], start: int, stop: int) -> NDArray[Any]:
+    """Records ``start``..``stop`` of one ring column, copied (one or two slices: the ring wraps)."""
+    capacity = column.shape[0]
+    first = start % capacity
+    count = stop - start
+    if first + count <= capacity:
+        return column[first : first + count].copy()
+    return np.concatenate((column[first:], column[: count - (capacity - first)]))
+
+
 class RingReader:
     """The companion's cursor on the ring: ``read`` copies what is new; ``lost``: records overwritten."""
 
@@ -267,8 +277,7 @@ class RingReader:
         start = max(self.position, written - capacity + 1)
         self.lost += start - self.position
         stop = min(written, start + limit)
-        index = np.arange(start, stop) % capacity
-        chunk = Chunk(a.ints[index], a.floats[index], a.diag[index], a.lines[index])
+        chunk = Chunk(*(_copy_span(column, start, stop) for column in (a.ints, a.floats, a.diag, a.lines)))
         after = int(a.header[H_WRITTEN])
         valid_from = after - capacity + 1
         if start < valid_from:

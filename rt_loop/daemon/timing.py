@@ -47,10 +47,17 @@ class Histogram:
         if ns.shape[0] == 0:
             return
         n_bins = self.bins.shape[0]
-        index = np.clip(ns // 1000, 0, n_bins - 1)
-        self.bins += np.bincount(index, minlength=n_bins)[:n_bins]
+        top = int(ns.max())
+        if top < 1000 and int(ns.min()) >= 0:
+            self.bins[0] += ns.shape[0]  # all in the first bin (the unpaced loop's lateness)
+        elif top < 1000 * (n_bins - 1) and int(ns.min()) >= 0:
+            counts = np.bincount(ns // 1000)  # as long as the longest value's bin, not all n_bins
+            self.bins[: counts.shape[0]] += counts
+        else:
+            index = np.clip(ns // 1000, 0, n_bins - 1)
+            self.bins += np.bincount(index, minlength=n_bins)[:n_bins]
         self.count += int(ns.shape[0])
-        self.max_ns = max(self.max_ns, int(ns.max()))
+        self.max_ns = max(self.max_ns, top)
 
     def reset(self) -> None:
         """Zero every bin."""

@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from rt_loop.daemon.timing import Histogram, run_floor, timing_stats, wait_until
 
@@ -64,3 +67,18 @@ def test___timing_stats___orders_its_quantiles() -> None:
         and stats.late_samples == 1
     )
     assert stats.realtime_granted and stats.ticks == 100
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(st.integers(min_value=-5_000, max_value=8_000_000), max_size=300),
+    st.integers(min_value=2, max_value=6000),
+)
+def test___record_many___counts_as_recording_one_at_a_time(values: list[int], n_bins: int) -> None:
+    one_by_one = Histogram(n_bins)
+    for value in values:
+        one_by_one.record(value)
+    at_once = Histogram(n_bins)
+    at_once.record_many(np.asarray(values, dtype=np.int64))
+    assert np.array_equal(at_once.bins, one_by_one.bins)
+    assert (at_once.count, at_once.max_ns) == (one_by_one.count, one_by_one.max_ns)
