@@ -1,7 +1,9 @@
 """Loop evaluator: evaluations on one or several ``lgpc loop`` processes over ZeroMQ.
 
-Laws are spread over the loops, ``depth`` queued on each so the rig never waits on the
-learner. A baseline goes to every loop (each divides its J by its own baseline); the
+Laws are spread over the loops, ``depth`` (4, or the loop's ``queue_depth`` if lower) pending
+on each so the rig never waits on the learner (an unpaced loop finishes an evaluation in
+about 25 ms, about the time one result takes from the loop's window end to the learner's
+next submit). A baseline goes to every loop (each divides its J by its own baseline); the
 first loop's result is the campaign's, the others travel as companions. A loop that goes
 silent is marked down and its queued work is sent again (to another loop, or to it once
 it is back); the campaign waits while no loop is up. A loop that comes back without a
@@ -111,7 +113,7 @@ class LoopEvaluator:
         *,
         connect_timeout_s: float = 10.0,
         request_timeout_s: float = 5.0,
-        depth: int = 2,
+        depth: int = 4,
         curve_server_key: bytes | None = None,
         curve_client_keys: tuple[bytes, bytes] | None = None,
     ) -> None:

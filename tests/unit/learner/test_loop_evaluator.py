@@ -240,3 +240,17 @@ def test___loop_restarted_between_two_submits___no_lease_is_a_lost_lease_not_the
         assert max(rig.runs_per_index().values()) == 1
     finally:
         rig.stop()
+
+
+def test___many_laws_submitted___four_are_pending_on_the_loop_at_once(rig: FakeRig) -> None:
+    evaluator = LoopEvaluator([rig.endpoint], connect_timeout_s=5.0)
+    evaluator.bind("ef" * 16, [], 8)
+    timeline = Timeline(0.0, 0.1, 0.0, 0.1)
+    evaluator.submit([EvaluationTask(index=0, kind="baseline", seed=0, timeline=timeline)])
+    evaluator.acknowledge([c.index for c in _collect(evaluator, 1)])
+    law = LawSpec(instructions=[(0, 0, 0, 1)], inputs=["h7"])
+    laws = [EvaluationTask(index=i, kind="law", seed=i, timeline=timeline, law=law) for i in range(1, 7)]
+    evaluator.submit(laws)
+    assert len(evaluator.loops[0].outstanding) == 4, "depth 4 (the loop's queue_depth) pending, not 2"
+    assert sorted(c.index for c in _collect(evaluator, 6)) == [1, 2, 3, 4, 5, 6]
+    evaluator.close()
