@@ -9,13 +9,16 @@ rendering excluded (the campaigns run with rendering off; its cost is printed ap
 
 Also the README's first command, ``lgpc demo``, run twice (the first warms numba's cache): the
 second run's wall time is ``demo_wall_s``. The loop campaign's ratio to the in-process one is
-``campaign_loop_over_inprocess_ratio`` (same run).
+``campaign_loop_over_inprocess_ratio`` (same run). CPU seconds (Linux ``/proc``), which a loaded
+machine inflates less than wall times: the in-process campaign's, and the loop campaign's per
+process (the loop's tick thread, its companion, the learner).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -45,6 +48,28 @@ def _campaign(config: Any, seed: int, path: Path, evaluator: Any) -> tuple[float
     wall = time.perf_counter() - started
     store.close()
     return wall, result, campaign
+
+
+def _own_cpu_s() -> float:
+    """CPU seconds (user + system) of this process so far."""
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
+
+
+def _task_cpu_s(pid: int, tid: int) -> float:
+    """CPU seconds (user + system) of one thread, from /proc."""
+    fields = Path(f"/proc/{pid}/task/{tid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _loop_cpu_s(pid: int) -> tuple[float, float]:
+    """CPU seconds so far of the loop's tick thread (its main thread) and of its companion process(es)."""
+    tick = _task_cpu_s(pid, pid)
+    children = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
+    companion = sum(
+        _task_cpu_s(int(child), int(tid)) for child in children for tid in os.listdir(f"/proc/{child}/task")
+    )
+    return tick, companion
 
 
 def _evaluation_ms(repeats: int) -> tuple[float, float]:
@@ -107,12 +132,15 @@ def main() -> None:
     print(f"evaluation_inprocess_bare_ms: {bare_ms:.2f}")
     with tempfile.TemporaryDirectory(prefix="lgpc-bench-") as folder:
         root = Path(folder)
+        cpu_before = _own_cpu_s()
         wall, result, campaign = _campaign(config, args.seed, root / "inprocess.sqlite", InProcessEvaluator())
-        inprocess_wall = wall
+        inprocess_cpu = _own_cpu_s() - cpu_before
+        inprocess_wall, inprocess_evaluations = wall, result.evaluations
         overheads = [report.overhead_s for report in campaign.reports]
         print(f"campaign_simff_5gen_inprocess_s: {wall:.2f}")
         print(f"campaign_inprocess_evaluations: {result.evaluations}")
         print(f"campaign_inprocess_evaluations_per_s: {result.evaluations / wall:.1f}")
+        print(f"campaign_inprocess_cpu_s: {inprocess_cpu:.2f}")
         print(f"campaign_inprocess_best_j: {result.best_cost:.4f}")
         alone = result.evaluations * with_trace_ms / 1e3
         print(f"campaign_inprocess_vs_evaluations_alone: {wall / alone:.2f}")
@@ -141,7 +169,11 @@ def main() -> None:
             print(f"loop_startup_s: {time.perf_counter() - started:.2f}")
             evaluator = LoopEvaluator([loop.endpoint])
             try:
+                tick_before, companion_before = _loop_cpu_s(loop.process.pid)
+                cpu_before = _own_cpu_s()
                 wall, result, campaign = _campaign(config, args.seed, root / "loop.sqlite", evaluator)
+                learner_cpu = _own_cpu_s() - cpu_before
+                tick_after, companion_after = _loop_cpu_s(loop.process.pid)
             finally:
                 evaluator.close()
                 status = loop.stop()
@@ -149,6 +181,11 @@ def main() -> None:
             print(f"campaign_loop_over_inprocess_ratio: {wall / inprocess_wall:.2f}")
             print(f"campaign_loop_evaluations: {result.evaluations}")
             print(f"campaign_loop_evaluations_per_s: {result.evaluations / wall:.1f}")
+            per_evaluation = (wall / result.evaluations) / (inprocess_wall / inprocess_evaluations)
+            print(f"campaign_loop_over_inprocess_per_evaluation_ratio: {per_evaluation:.2f}")
+            print(f"campaign_loop_tick_thread_cpu_s: {tick_after - tick_before:.2f}")
+            print(f"campaign_loop_companion_cpu_s: {companion_after - companion_before:.2f}")
+            print(f"campaign_loop_learner_cpu_s: {learner_cpu:.2f}")
             print(f"campaign_loop_learner_overhead_ms_per_generation: "
                   f"{1e3 * statistics.mean(r.overhead_s for r in campaign.reports):.1f}")
             print(f"loop_exit_status: {status}")
