@@ -325,9 +325,18 @@ class LoopClient:
                 raise LoopTimeoutError(f"no result for {eval_id} within {timeout_s or self.timeout_s} s")
             self._absorb(message, waiting_id=None)
 
-    def ack(self, result_id: str) -> None:
-        """Tell the loop the result is stored: it deletes it from its spool and stops re-sending it."""
-        self._expect(self._request(Ack(id=self._next_id(), result_id=result_id)), Ok)
+    def ack(self, result_id: str, *, wait: bool = True) -> None:
+        """Tell the loop the result is stored: it deletes it from its spool and stops re-sending it.
+
+        ``wait=False`` sends the ``ack`` without waiting for its ``ok`` (taken in with later
+        replies): an ack that never arrives leaves the result spooled, and the loop re-sends it
+        on the next ``hello``, where it is acknowledged again (acks are idempotent).
+        """
+        request = Ack(id=self._next_id(), result_id=result_id)
+        if wait:
+            self._expect(self._request(request), Ok)
+        else:
+            self._send_request(request)
 
     def forget(self, eval_ids: list[str]) -> list[str]:
         """Tell the loop these results are not wanted (resume, campaign end); return the ids it dropped."""
@@ -419,11 +428,14 @@ class LoopClient:
         )
         self._heartbeat.start()
 
-    def _request(self, message: BaseModel) -> Reply:
+    def _send_request(self, message: BaseModel) -> None:
         if self._socket is None:
             raise LoopClientError("not connected: call connect(endpoint) first")
-        request_id = getattr(message, "id", None)
         self._socket.send(encode(message))
+
+    def _request(self, message: BaseModel) -> Reply:
+        request_id = getattr(message, "id", None)
+        self._send_request(message)
         deadline = time.monotonic() + self.timeout_s
         while True:
             reply = self._receive(deadline - time.monotonic())

@@ -328,7 +328,12 @@ class LoopEvaluator:
         return ready
 
     def acknowledge(self, indices: Sequence[int]) -> None:
-        """Tell each loop that its results for these evaluations are committed."""
+        """Tell each loop that its results for these evaluations are committed.
+
+        The acks go without waiting for their ``ok`` (the campaign goes on at once); one that is
+        lost leaves the result spooled, and the loop re-sends it on reconnecting, where it is
+        acknowledged again, never recorded twice.
+        """
         from learner.client import LoopClientError
 
         for index in indices:
@@ -340,7 +345,7 @@ class LoopEvaluator:
             for loop, result_id in pending:
                 if loop.up and loop.client is not None:
                     try:
-                        loop.client.ack(result_id)
+                        loop.client.ack(result_id, wait=False)
                     except LoopClientError as exc:
                         self._mark_down(loop, f"ack failed: {exc}")
 

@@ -177,6 +177,23 @@ def test___results_resent___are_delivered_once_and_others_wait(fake: Callable[[S
     assert [r.type for _, r in loop.requests] == ["hello", "evaluate", "evaluate", "ack"]
 
 
+def test___ack_without_waiting___its_ok_is_taken_in_with_the_next_reply(
+    fake: Callable[[Script], FakeLoop],
+) -> None:
+    loop = fake(standard)
+    with LoopClient("c", timeout_s=5, heartbeat=False) as client:
+        client.connect(loop.endpoint)
+        client.hello()
+        client.submit(LAW, eval_id="e1")
+        assert client.wait_result("e1", 5).result_id == "r-e1"
+        client.ack("r-e1", wait=False)
+        client.submit(LAW, eval_id="e2")
+        assert client.heartbeat().state == "IDLE"
+        assert client.wait_result("e2", 5).result_id == "r-e2"
+        assert client.poll(0.2) is None, "the ack's ok is neither a result nor a dropped-job notice"
+    assert [r.type for _, r in loop.requests] == ["hello", "evaluate", "ack", "evaluate", "heartbeat"]
+
+
 def test___rejected_request___raises_with_its_code(fake: Callable[[Script], FakeLoop]) -> None:
     def refuse(request: Request) -> list[BaseModel]:
         return [Rejected(id=request.id, code=ErrorCode.LEASE_HELD, message="client 'x' holds the lease")]
