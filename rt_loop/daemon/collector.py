@@ -20,6 +20,7 @@ from protocol.constants import N_SENSORS
 from rt_loop.daemon.jobs import Job
 from rt_loop.daemon.recorder import TraceBuffer
 from rt_loop.daemon.ring import (
+    H_WRITTEN,
     PHASE_NONE,
     PHASE_WINDOW,
     R_COMPUTE_NS,
@@ -33,6 +34,9 @@ from rt_loop.daemon.ring import (
     RingReader,
 )
 from rt_loop.daemon.timing import Histogram
+
+_CHUNK = 1 << 15
+"""Most records taken into numpy at once."""
 
 
 @dataclass
@@ -85,19 +89,26 @@ class SampleCollector:
         return self.jobs.pop(seq, None)
 
     def poll(self) -> int:
-        """Read everything new from the ring; the number of records read."""
+        """Read what the ring holds now; the number of records read.
+
+        Records the writer adds meanwhile wait for the next poll: chasing an unpaced writer (a
+        tick a microsecond) would take them a few hundred at a time, each chunk paying numpy's
+        per-call costs again.
+        """
         total = 0
-        while True:
-            before = self.reader.lost
-            chunk = self.reader.read()
-            lost = self.reader.lost - before
+        reader = self.reader
+        target = int(reader.arrays.header[H_WRITTEN])
+        while reader.position < target:
+            before = reader.lost
+            chunk = reader.read(limit=min(target - reader.position, _CHUNK))
+            lost = reader.lost - before
             if lost:
                 for samples in self.jobs.values():
                     samples.lost += lost
-            if not len(chunk):
-                return total
-            total += len(chunk)
-            self._take(chunk)
+            if len(chunk):
+                total += len(chunk)
+                self._take(chunk)
+        return total
 
     def _take(self, chunk: Chunk) -> None:
         ints = chunk.ints

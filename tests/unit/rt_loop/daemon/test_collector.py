@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -88,3 +90,25 @@ def test___job_spans___are_the_runs_of_non_zero_jobs() -> None:
     jobs = np.array([0, 3, 3, 0, 0, 4, 4, 4, 3], dtype=np.int64)
     assert job_spans(jobs) == [(3, 1, 3), (4, 5, 8), (3, 8, 9)]
     assert job_spans(np.zeros(0, dtype=np.int64)) == []
+
+
+def test___records_written_during_a_poll___wait_for_the_next_poll() -> None:
+    ring = SampleRing(N_AUX + 1, capacity=64)
+    collector = SampleCollector(ring.arrays, n_aux=N_AUX, aux_offset=1)
+    for k in range(10):
+        _write(ring, k, (1, PHASE_WINDOW, 0, False, 0))
+    reader_read = collector.reader.read
+    written = [10]
+
+    def read_while_the_writer_ticks(limit: int = 1 << 15) -> Any:
+        chunk = reader_read(limit)
+        if written[0] < 15:
+            _write(ring, written[0], (1, PHASE_WINDOW, 0, False, 0))
+            written[0] += 1
+        return chunk
+
+    collector.reader.read = read_while_the_writer_ticks  # type: ignore[method-assign]
+    assert collector.poll() == 10
+    assert collector.reader.behind == 1
+    assert collector.poll() == 1
+    assert collector.last_k == 10
