@@ -25,9 +25,25 @@ from sim_plant._jit import keep_alive, plant_jit, plant_jit_inline
 from sim_plant.rng import LANE_MASK, XORSHIFT_MULTIPLIER, xorshift_next
 from sim_plant.state import PlantState
 
+TINY_STATE = 1e-300
+"""An actuator state smaller than this in magnitude is set to exactly 0 after each sample.
+
+After a valve closes its states decay geometrically towards 0 and would otherwise pass
+through the subnormal range (below 2.2e-308), where every floating-point operation costs
+about a hundred cycles (a valves-OFF stretch ticked at 16 us instead of 0.5 us). Below
+1e-300 they add nothing to any output at double precision, so results are unchanged; the
+same rule holds in every runner (batch, open loop, the loop paced or not), unlike a
+flush-to-zero CPU mode, which would also change the law kernel's arithmetic.
+"""
 _S16 = np.uint64(16)
 _S32 = np.uint64(32)
 _S48 = np.uint64(48)
+
+
+@plant_jit_inline
+def _floored(value: float) -> float:
+    """``value``, or exactly 0 when it is below ``TINY_STATE`` in magnitude (no subnormals)."""
+    return value if abs(value) >= TINY_STATE else 0.0
 
 
 @plant_jit_inline
@@ -126,6 +142,13 @@ def _actuator_edge(
         ud += k_u * (f - u) - k_ud * ud
         u += h * ud
         qsum += x * pl
+    i = _floored(i)
+    x = _floored(x)
+    v = _floored(v)
+    xi = _floored(xi)
+    dl = _floored(dl)
+    u = _floored(u)
+    ud = _floored(ud)
     xf[base + L.E_I] = i
     xf[base + L.E_X] = x
     xf[base + L.E_PL] = pl

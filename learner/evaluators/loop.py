@@ -1,7 +1,9 @@
 """Loop evaluator: evaluations on one or several ``lgpc loop`` processes over ZeroMQ.
 
-Laws are spread over the loops, ``depth`` queued on each so the rig never waits on the
-learner. A baseline goes to every loop (each divides its J by its own baseline); the
+Laws are spread over the loops, ``depth`` (4, or the loop's ``queue_depth`` if lower) pending
+on each so the rig never waits on the learner (an unpaced loop finishes an evaluation in
+about 25 ms, about the time one result takes from the loop's window end to the learner's
+next submit). A baseline goes to every loop (each divides its J by its own baseline); the
 first loop's result is the campaign's, the others travel as companions. A loop that goes
 silent is marked down and its queued work is sent again (to another loop, or to it once
 it is back); the campaign waits while no loop is up. A loop that comes back without a
@@ -111,7 +113,7 @@ class LoopEvaluator:
         *,
         connect_timeout_s: float = 10.0,
         request_timeout_s: float = 5.0,
-        depth: int = 2,
+        depth: int = 4,
         curve_server_key: bytes | None = None,
         curve_client_keys: tuple[bytes, bytes] | None = None,
     ) -> None:
@@ -326,7 +328,12 @@ class LoopEvaluator:
         return ready
 
     def acknowledge(self, indices: Sequence[int]) -> None:
-        """Tell each loop that its results for these evaluations are committed."""
+        """Tell each loop that its results for these evaluations are committed.
+
+        The acks go without waiting for their ``ok`` (the campaign goes on at once); one that is
+        lost leaves the result spooled, and the loop re-sends it on reconnecting, where it is
+        acknowledged again, never recorded twice.
+        """
         from learner.client import LoopClientError
 
         for index in indices:
@@ -338,7 +345,7 @@ class LoopEvaluator:
             for loop, result_id in pending:
                 if loop.up and loop.client is not None:
                     try:
-                        loop.client.ack(result_id)
+                        loop.client.ack(result_id, wait=False)
                     except LoopClientError as exc:
                         self._mark_down(loop, f"ack failed: {exc}")
 

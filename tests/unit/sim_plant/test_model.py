@@ -209,3 +209,19 @@ def test___plant_step___keeps_no_reference_counting_per_call(tmp_path: Path) -> 
     n_functions, n_refcount_sites = map(int, done.stdout.split())
     assert n_functions == 1
     assert n_refcount_sites == 0
+
+
+@pytest.mark.parametrize("multi", [True, False])
+def test___a_long_valves_off_stretch___leaves_no_subnormal_state_and_ends_at_exact_zero(multi: bool) -> None:
+    plant = Plant(PlantConfig(), seed=5, multi_input=multi)
+    pattern = np.zeros((2000, 4), dtype=np.uint8)
+    pattern[:200:3] = 1
+    plant.run(pattern)
+    xf = plant.state.xf
+    for _ in range(60):  # 30 s of valves OFF, looked at every 0.5 s
+        plant.run(np.zeros((1000, 4), dtype=np.uint8))
+        tiny = (xf != 0.0) & (np.abs(xf) < 1e-300)
+        assert not tiny.any(), f"states {np.flatnonzero(tiny)} are subnormal: {xf[tiny]}"
+    edges = xf[L.X_EDGES : L.X_EDGES + (4 if multi else 1) * L.EDGE_STRIDE].reshape(-1, L.EDGE_STRIDE)
+    for name in ("E_I", "E_X", "E_V", "E_XI", "E_DEL", "E_U", "E_UD"):
+        assert np.all(edges[:, getattr(L, name)] == 0.0), name
