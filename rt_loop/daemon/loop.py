@@ -31,7 +31,7 @@ import structlog
 
 from hw_drivers.base import DaqBackend, DaqError
 from hw_drivers.fused import fused_arguments, sim_tick, warm_up_fused
-from hw_drivers.spin_tick import T_DONE, T_WAKE, new_times, spin_tick_entry, warm_up_spin_tick
+from hw_drivers.spin_tick import T_DONE, T_WAKE, new_times, spin_tick, warm_up_spin_tick
 from protocol import codec
 from protocol.constants import GUARD_MIN_TICKS, N_SENSORS
 from protocol.errors import ErrorCode
@@ -371,7 +371,7 @@ class LoopDaemon:
         assert link is not None
         slack = self.handle_slack_ns
         fused = self.fused
-        spin_fused: Any = spin_tick_entry(fused)
+        spin_fused: Any = spin_tick
         ring = self.ring.arrays
         rh, ri, rf, rd, rl = ring.header, ring.ints, ring.floats, ring.diag, ring.lines
         record: Any = record_sample
