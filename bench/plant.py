@@ -13,7 +13,8 @@ form (eleven arrays per call, bench/_plant_before.py) in the same run, interleav
 sim_tick_call_ns and spin_tick_call_ns (one call from Python, back to back, deadline past),
 spin_tick_paced_call_* (wall time of a call entered late after a sleep: cold caches),
 spin_tick_paced_compute_* (done - wake of a call entered 100 us early, as the loop does),
-``*_entry`` the same through ``spin_tick_entry`` (the compiled entry the paced loop calls),
+``*_entry`` the same through ``spin_tick_entry`` (``bench/_spin_entry.py``: the compiled entry,
+which the paced loop does not use),
 run_ticks_ns_per_tick (the unpaced loop's numba block, 4096 ticks a call) and
 evaluate_ns_per_tick (``rt_loop.law.batch._evaluate``, 11.5 s timeline).
 
@@ -37,9 +38,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench import _plant_before as before
 from bench._laws import law_a
+from bench._spin_entry import spin_tick_entry
 from hw_drivers.fused import sim_tick
 from hw_drivers.sim_daq import SimulatedDaq
-from hw_drivers.spin_tick import T_DONE, T_WAKE, new_times, spin_tick, spin_tick_entry, warm_up_spin_tick
+from hw_drivers.spin_tick import T_DONE, T_WAKE, new_times, spin_tick, warm_up_spin_tick
 from protocol.law import OPCODE, LawSpec
 from protocol.timeline import PhaseTicks
 from rt_loop.daemon.ring import SampleRing

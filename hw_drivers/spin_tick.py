@@ -13,7 +13,6 @@ import sys
 import time
 from typing import Any
 
-import numba
 import numpy as np
 from llvmlite import ir
 from numba import types
@@ -182,26 +181,6 @@ def warm_up_spin_tick(plant: PlantState) -> None:
         tick(scratch, OFF_LAW.law_i, OFF_LAW.law_f, state.f, state.i, 0, False, u, deadline, times)
 
 
-def spin_tick_entry(plant: PlantState | None) -> Any:
-    """``spin_tick`` as the paced loop calls it: numba's compiled entry for the loop's argument types.
-
-    Calling the entry (the C wrapper of the one specialization ``warm_up_spin_tick`` compiles)
-    skips the per-call type dispatch, which for a ``PlantState`` is a Python attribute lookup
-    behind a caught exception: about 2 us with the cold caches of a paced tick
-    (docs/performance.md). The entry does not check types; the loop's arguments always have
-    these (a compiled law, the kernel state, the lines, int k and deadline, bool in_window).
-    Without a plant, or before that specialization exists, this is the dispatcher itself.
-    """
-    if plant is None:
-        return spin_tick
-    state = kernel.new_state()
-    lines = np.zeros(4, dtype=np.uint8)
-    example = (plant, OFF_LAW.law_i, OFF_LAW.law_f, state.f, state.i, 0, False, lines, 0, new_times())
-    typeof: Any = numba.typeof
-    compiled = spin_tick.overloads.get(tuple(typeof(a) for a in example))  # type: ignore[attr-defined]
-    return spin_tick if compiled is None else compiled.entry_point
-
-
 __all__ = [
     "CLOCK_MONOTONIC",
     "N_TIMES",
@@ -211,6 +190,5 @@ __all__ = [
     "monotonic_ns",
     "new_times",
     "spin_tick",
-    "spin_tick_entry",
     "warm_up_spin_tick",
 ]

@@ -42,8 +42,8 @@ _S48 = np.uint64(48)
 
 @plant_jit_inline
 def _floored(value: float) -> float:
-    """``value``, or exactly 0 when it is below ``TINY_STATE`` in magnitude (no subnormals)."""
-    return value if abs(value) >= TINY_STATE else 0.0
+    """``value``, or exactly 0 when it is below ``TINY_STATE`` in magnitude (no subnormals; NaN stays)."""
+    return 0.0 if abs(value) < TINY_STATE else value
 
 
 @plant_jit_inline

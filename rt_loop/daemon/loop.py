@@ -763,7 +763,7 @@ class LoopDaemon:
             self._start_job(job)
         elif state in (LoopState.BASELINE, LoopState.EVALUATING) and self.countdown.phase is Phase.SETTLE:
             self._start_window()
-        elif state in (LoopState.BASELINE, LoopState.EVALUATING) and self.countdown.phase is Phase.WINDOW:
+        elif self.countdown.phase is Phase.WINDOW:
             self._end_window()
         else:
             self.countdown.enter(self.countdown.phase)

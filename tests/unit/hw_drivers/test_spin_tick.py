@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from bench._laws import law_a, law_b
+from bench._spin_entry import spin_tick_entry
 from hw_drivers.fused import fused_arguments, sim_tick, warm_up_fused
 from hw_drivers.sim_daq import SimulatedDaq
 from hw_drivers.spin_tick import (
@@ -22,7 +23,6 @@ from hw_drivers.spin_tick import (
     monotonic_ns,
     new_times,
     spin_tick,
-    spin_tick_entry,
     warm_up_spin_tick,
 )
 from protocol.law import LawSpec
